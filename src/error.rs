@@ -1,0 +1,126 @@
+//! Input errors as values with a path: every violation names the JSON pointer (RFC 6901)
+//! of the offending field and says why. Transport turns them into RFC 9457 problem
+//! documents; numerics never format HTTP.
+
+use serde::Serialize;
+
+/// One violated rule: where (JSON pointer into the request) and why.
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
+pub struct Violation {
+    /// RFC 6901 JSON pointer into the request document, e.g. `/model/members/2/mass_kg`.
+    pub pointer: String,
+    /// What is wrong, with the offending value where there is one.
+    pub detail: String,
+}
+
+impl Violation {
+    pub fn new(pointer: impl Into<String>, detail: impl Into<String>) -> Self {
+        Violation {
+            pointer: pointer.into(),
+            detail: detail.into(),
+        }
+    }
+}
+
+/// Why a request was refused before any computation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InputError {
+    /// The body is not JSON at all (or not UTF-8): 400.
+    #[error("malformed JSON at line {line}, column {column}: {message}")]
+    Malformed {
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    /// JSON, but not of the request's shape (unknown field, wrong type, missing field): 422.
+    #[error("the request does not match the schema")]
+    Schema(Vec<Violation>),
+    /// Of the right shape, but physically or numerically invalid: 422.
+    #[error("the request is not physically valid")]
+    Invalid(Vec<Violation>),
+    /// A published limit is exceeded (samples, DOFs, duration …): 422, naming the limit.
+    #[error("a limit is exceeded")]
+    Limit(Vec<Violation>),
+}
+
+impl InputError {
+    /// The violations, whatever the class.
+    pub fn violations(&self) -> Vec<Violation> {
+        match self {
+            InputError::Malformed {
+                line,
+                column,
+                message,
+            } => vec![Violation::new(
+                "",
+                format!("line {line}, column {column}: {message}"),
+            )],
+            InputError::Schema(v) | InputError::Invalid(v) | InputError::Limit(v) => v.clone(),
+        }
+    }
+}
+
+/// Collects violations while validating; `pointer` helpers keep paths consistent.
+#[derive(Debug, Default)]
+pub struct Checker {
+    pub violations: Vec<Violation>,
+}
+
+impl Checker {
+    pub fn push(&mut self, pointer: impl Into<String>, detail: impl Into<String>) {
+        self.violations.push(Violation::new(pointer, detail));
+    }
+
+    /// A finite number.
+    pub fn finite(&mut self, pointer: &str, v: f64) -> bool {
+        if v.is_finite() {
+            true
+        } else {
+            self.push(pointer, format!("must be a finite number, got {v}"));
+            false
+        }
+    }
+
+    /// A finite, strictly positive number.
+    pub fn positive(&mut self, pointer: &str, v: f64) -> bool {
+        if !self.finite(pointer, v) {
+            return false;
+        }
+        if v > 0.0 {
+            true
+        } else {
+            self.push(pointer, format!("must be positive, got {v}"));
+            false
+        }
+    }
+
+    /// A finite, non-negative number.
+    pub fn non_negative(&mut self, pointer: &str, v: f64) -> bool {
+        if !self.finite(pointer, v) {
+            return false;
+        }
+        if v >= 0.0 {
+            true
+        } else {
+            self.push(pointer, format!("must not be negative, got {v}"));
+            false
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.violations.is_empty()
+    }
+
+    pub fn into_result(self) -> Result<(), Vec<Violation>> {
+        if self.violations.is_empty() {
+            Ok(())
+        } else {
+            Err(self.violations)
+        }
+    }
+}
+
+/// Escape one reference token for a JSON pointer (RFC 6901 §3: `~` → `~0`, `/` → `~1`).
+pub fn pointer_token(token: &str) -> String {
+    token.replace('~', "~0").replace('/', "~1")
+}

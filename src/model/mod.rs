@@ -1,0 +1,31 @@
+//! Stage 1: the request as typed, validated, SI values.
+//!
+//! Everything a client sends is described here, with serde (unknown fields refused) and
+//! schemars (the JSON Schema and OpenAPI document are generated from these types).
+//! Validation returns every violation with its JSON pointer; nothing downstream sees an
+//! unvalidated value.
+
+pub mod excavator;
+pub mod matrices;
+pub mod oil;
+pub mod request;
+
+pub use excavator::ExcavatorModel;
+pub use matrices::MatricesModel;
+pub use request::{
+    Criteria, DirectMethod, DirectSettings, InitialConditions, Limits, RunRequest, Sampling,
+};
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// The system to analyse: an excavator described member by member, or any linear
+/// second-order system given by its matrices.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Model {
+    /// A hydraulic excavator of the paper's layout (MODEL.md §1-6).
+    Excavator(Box<ExcavatorModel>),
+    /// M, F, K given directly, for any linear system and for services that already have them.
+    Matrices(MatricesModel),
+}

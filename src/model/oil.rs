@@ -1,0 +1,1 @@
+//! Oil properties from grade and temperature (MODEL.md §5). PLACEHOLDER — issue 2.
