@@ -1,1 +1,179 @@
-//! PLACEHOLDER
+//! Stage 6a: the command-line transport. `run` writes the event stream as NDJSON to stdout,
+//! one event per line, flushed as produced. Exit codes: 0 done, 1 failed mid-run, 2 invalid
+//! input (RFC 9457 problem document on stderr, nothing on stdout), 3 a criterion failed.
+
+use crate::error::InputError;
+use crate::events::Event;
+use crate::model::{Limits, RunRequest};
+use crate::pipeline::{self, Control, Outcome};
+use crate::problem::Problem;
+use clap::{Parser, Subcommand};
+use std::io::{Read, Write};
+use std::ops::ControlFlow;
+use std::process::ExitCode;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "excavator-dyn",
+    version,
+    about = "How a hydraulic excavator oscillates and how close it comes to tipping"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Serve the HTTP API (default machine at GET /v1/examples).
+    Serve(crate::service::ServeArgs),
+    /// Run a request (FILE, or - for stdin): NDJSON events on stdout.
+    Run {
+        /// Request JSON file, or - for standard input.
+        file: String,
+        /// Compact output: omit nothing, but write one line per event (always true; kept
+        /// for symmetry with `modes`).
+        #[arg(long, hide = true)]
+        compact: bool,
+    },
+    /// System, modes and static reactions only, no time integration.
+    Modes {
+        /// Request JSON file, or - for standard input.
+        file: String,
+    },
+    /// Validate a request: exit 0 when valid, 2 with the problem document on stderr.
+    Validate {
+        /// Request JSON file, or - for standard input.
+        file: String,
+    },
+    /// Print the run request of the embedded 16 t machine.
+    Example {
+        /// Oil temperature [°C] (the paper's cases: 80 and 90).
+        #[arg(long, default_value_t = 80.0)]
+        temperature_c: f64,
+        /// An embedded example by name instead (see `--list`).
+        #[arg(long)]
+        name: Option<String>,
+        /// List the embedded examples' names.
+        #[arg(long)]
+        list: bool,
+    },
+}
+
+fn read_input(file: &str) -> Result<Vec<u8>, String> {
+    if file == "-" {
+        let mut buf = Vec::new();
+        std::io::stdin()
+            .read_to_end(&mut buf)
+            .map_err(|e| format!("cannot read standard input: {e}"))?;
+        Ok(buf)
+    } else {
+        std::fs::read(file).map_err(|e| format!("cannot read {file}: {e}"))
+    }
+}
+
+fn print_problem(e: &InputError) {
+    let p = Problem::from(e);
+    let text = serde_json::to_string_pretty(&p).unwrap_or_else(|_| p.detail.clone());
+    eprintln!("{text}");
+}
+
+fn prepare(file: &str) -> Result<pipeline::Prepared, ExitCode> {
+    let bytes = read_input(file).map_err(|e| {
+        eprintln!("excavator-dyn: {e}");
+        ExitCode::from(2)
+    })?;
+    pipeline::prepare_bytes(&bytes, &Limits::default()).map_err(|e| {
+        print_problem(&e);
+        ExitCode::from(2)
+    })
+}
+
+/// Write events as NDJSON to stdout, flushing each line; a closed pipe stops the run.
+fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    move |ev: Event| {
+        let ok = serde_json::to_writer(&mut out, &ev).is_ok()
+            && out.write_all(b"\n").is_ok()
+            && out.flush().is_ok();
+        if ok {
+            ControlFlow::Continue(())
+        } else {
+            ControlFlow::Break(())
+        }
+    }
+}
+
+fn exit_for(outcome: Outcome) -> ExitCode {
+    match outcome {
+        Outcome::Completed {
+            verdict: Some(false),
+        } => ExitCode::from(3),
+        Outcome::Completed { .. } => ExitCode::SUCCESS,
+        Outcome::Failed(_) | Outcome::Cancelled => ExitCode::from(1),
+    }
+}
+
+/// Run the command line.
+pub fn main_with(cli: Cli) -> ExitCode {
+    match cli.command {
+        Command::Serve(args) => match crate::service::serve(args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("excavator-dyn: {e}");
+                ExitCode::from(1)
+            }
+        },
+        Command::Run { file, .. } => match prepare(&file) {
+            Ok(p) => {
+                let control = Control::new(p.limits.max_wall_time_s);
+                exit_for(p.run(&control, &mut stdout_sink()))
+            }
+            Err(code) => code,
+        },
+        Command::Modes { file } => match prepare(&file) {
+            Ok(p) => exit_for(p.modes(&mut stdout_sink())),
+            Err(code) => code,
+        },
+        Command::Validate { file } => match prepare(&file) {
+            Ok(_) => ExitCode::SUCCESS,
+            Err(code) => code,
+        },
+        Command::Example {
+            temperature_c,
+            name,
+            list,
+        } => {
+            if list {
+                for n in crate::examples::names() {
+                    println!("{n}");
+                }
+                return ExitCode::SUCCESS;
+            }
+            let request: RunRequest = match name {
+                Some(n) => match crate::examples::by_name(&n) {
+                    Some(r) => r,
+                    None => {
+                        eprintln!(
+                            "excavator-dyn: no example named {n:?}; known: {}",
+                            crate::examples::names().join(", ")
+                        );
+                        return ExitCode::from(2);
+                    }
+                },
+                None => crate::examples::default_request(temperature_c),
+            };
+            match serde_json::to_string_pretty(&request) {
+                Ok(s) => {
+                    println!("{s}");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("excavator-dyn: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+    }
+}

@@ -1,1 +1,261 @@
-//! PLACEHOLDER
+//! The one ordered event stream of a run, the same for the CLI, HTTP and tests:
+//! `run`, `system`, `modes`, `static`, `sample` × N, `summary` (or `error` where a run
+//! fails part-way). Each event is one JSON object with an `event` tag.
+
+use crate::analysis::{ComplexMode, NormalMode};
+use crate::assembly::{Chamber, Derived, GroundSprings, OilProperties, StaticReactions};
+use crate::model::{DirectSettings, InitialConditions, Sampling};
+use crate::solutions::direct::DirectStats;
+use crate::solutions::exact::ExactMethod;
+use schemars::JsonSchema;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// One line of the stream.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    Run(RunEvent),
+    System(SystemEvent),
+    Modes(ModesEvent),
+    Static(StaticEvent),
+    Sample(SampleEvent),
+    Summary(Box<SummaryEvent>),
+    Error(ErrorEvent),
+}
+
+impl Event {
+    /// The event's tag, as it appears in the `event` field.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Event::Run(_) => "run",
+            Event::System(_) => "system",
+            Event::Modes(_) => "modes",
+            Event::Static(_) => "static",
+            Event::Sample(_) => "sample",
+            Event::Summary(_) => "summary",
+            Event::Error(_) => "error",
+        }
+    }
+}
+
+/// What is being run, with every setting resolved (defaults filled in).
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct RunEvent {
+    /// excavator-dyn version.
+    pub version: String,
+    /// Contract version (the request's, or the current one).
+    pub schema_version: String,
+    /// `sha256:` of the request as parsed and re-serialized (defaults included).
+    pub request_hash: String,
+    /// `excavator` or `matrices`.
+    pub model_kind: String,
+    pub coordinates: Vec<String>,
+    pub sampling: Sampling,
+    /// Number of `sample` events that will follow.
+    pub samples: usize,
+    pub direct: DirectSettings,
+    /// Step limit of the direct method.
+    pub max_steps: usize,
+    pub damping_threshold: f64,
+    /// The initial conditions actually used.
+    pub initial: InitialConditions,
+}
+
+/// The assembled system.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct SystemEvent {
+    pub coordinates: Vec<String>,
+    /// Unit of each coordinate (`m` or `rad` for an excavator; `-` when unknown).
+    pub units: Vec<String>,
+    #[serde(rename = "M")]
+    pub m: Vec<Vec<f64>>,
+    #[serde(rename = "F")]
+    pub f: Vec<Vec<f64>>,
+    #[serde(rename = "K")]
+    pub k: Vec<Vec<f64>>,
+    /// Groups of mutually coupled coordinates (block structure of M, F, K).
+    pub blocks: Vec<Vec<String>>,
+    /// Total mass [kg] (excavator).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub total_mass_kg: Option<f64>,
+    /// Derived quantities with units and sources (excavator).
+    pub derived: Vec<Derived>,
+    /// Oil properties used (excavator).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub oil: Option<OilProperties>,
+    /// Remarks (e.g. statically unstable pose).
+    pub notes: Vec<String>,
+}
+
+/// A normal mode with its coordinate names.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct NormalModeView {
+    #[serde(flatten)]
+    pub mode: NormalMode,
+    /// Shape by coordinate name.
+    pub shape_by_coordinate: BTreeMap<String, f64>,
+    /// Name of the dominant coordinate.
+    pub dominant: String,
+}
+
+/// A complex mode with its dominant coordinate's name.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct ComplexModeView {
+    #[serde(flatten)]
+    pub mode: ComplexMode,
+    /// Name of the dominant coordinate.
+    pub dominant: String,
+}
+
+/// Modes of the system.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct ModesEvent {
+    /// Undamped normal modes, ascending frequency.
+    pub normal: Vec<NormalModeView>,
+    /// How far F is from proportional damping (0 = proportional).
+    pub nonproportionality: f64,
+    /// K has a negative direction: the pose is statically unstable.
+    pub k_indefinite: bool,
+    /// Complex modes of the state matrix: one per conjugate pair or real eigenvalue.
+    pub complex: Vec<ComplexModeView>,
+    /// Condition number of the complex eigenvector matrix.
+    pub condition_number: f64,
+    /// How the exact solution is evaluated.
+    pub exact_method: ExactMethod,
+    /// Every eigenvalue has Re λ < 0.
+    pub stable: bool,
+}
+
+/// Static equilibrium quantities (excavator); empty for a matrices model.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct StaticEvent {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reactions: Option<StaticReactions>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ground: Option<GroundSprings>,
+    pub chambers: Vec<Chamber>,
+}
+
+/// One output time.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct SampleEvent {
+    /// Time [s].
+    pub t: f64,
+    /// Exact modal solution q(t), coordinate order.
+    pub exact: Vec<f64>,
+    /// Direct implicit solution q(t), coordinate order (absent when the method is `none`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub direct: Option<Vec<f64>>,
+    /// Far-track reaction [N] from the exact solution (excavator).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub far_track_n: Option<f64>,
+}
+
+/// Indicators of one coordinate, from the exact solution.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct CoordinateSummary {
+    /// max |q| over the run.
+    pub peak: f64,
+    /// When the peak occurs [s].
+    pub peak_time_s: f64,
+    /// Root mean square of q over the samples.
+    pub rms: f64,
+    /// Dominant period from zero crossings before the damping time [s]; null when q does
+    /// not oscillate.
+    pub period_s: Option<f64>,
+    /// Last time |q| exceeds the threshold fraction of its peak [s].
+    pub damping_time_s: f64,
+    /// Max |direct − exact| / max |exact| (null without a direct method).
+    pub crosscheck_rel_diff: Option<f64>,
+    /// Max |classical modal − exact| / max |exact|.
+    pub classical_rel_diff: f64,
+}
+
+/// Direct vs exact.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct Crosscheck {
+    pub method: String,
+    /// Worst relative difference over all coordinates.
+    pub max_rel_diff: f64,
+    /// What the tolerance promises: rtol/atol are local per step.
+    pub note: String,
+}
+
+/// The paper's classical modal superposition (eq. 18) against the exact solution.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct ClassicalSummary {
+    pub max_rel_diff: f64,
+}
+
+/// Dynamic stability (excavator, MODEL.md §6).
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct StabilitySummary {
+    pub far_track_static_n: f64,
+    pub far_track_min_n: f64,
+    pub far_track_min_time_s: f64,
+    pub near_track_max_n: f64,
+    /// R_far,min / R_far,static: 1 untouched, 0 lift-off, < 0 outside the linear range.
+    pub margin: f64,
+    pub lift_off: bool,
+    pub static_stability_ratio: f64,
+}
+
+/// Dynamic pressure in one chamber.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct PressureSummary {
+    pub name: String,
+    pub static_pa: f64,
+    pub min_pa: f64,
+    pub max_pa: f64,
+    /// Largest |Δp| over the run [Pa].
+    pub max_abs_change_pa: f64,
+}
+
+/// One acceptance criterion's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct CriterionResult {
+    pub name: String,
+    /// The measured value (null where it does not exist, e.g. a ratio without overturning).
+    pub value: Option<f64>,
+    pub limit: f64,
+    pub passed: bool,
+}
+
+/// Acceptance verdict.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct Verdict {
+    pub passed: bool,
+    pub criteria: Vec<CriterionResult>,
+}
+
+/// The end of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct SummaryEvent {
+    pub samples: usize,
+    pub coordinates: BTreeMap<String, CoordinateSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crosscheck: Option<Crosscheck>,
+    pub classical_modal: ClassicalSummary,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stability: Option<StabilitySummary>,
+    pub pressures: Vec<PressureSummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub solver: Option<DirectStats>,
+    /// Wall-clock time of the run [s].
+    pub wall_time_s: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub verdict: Option<Verdict>,
+}
+
+/// A failure after the stream started (the request itself was valid).
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct ErrorEvent {
+    /// A stable identifier: `integrator`, `step-limit`, `non-finite`, `wall-time`,
+    /// `analysis`, `shutdown`.
+    pub kind: String,
+    pub detail: String,
+    /// Simulated time reached [s], where known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t: Option<f64>,
+}

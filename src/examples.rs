@@ -12,3 +12,12 @@ pub fn default_request(temperature_c: f64) -> RunRequest {
     let _ = temperature_c;
     todo!("issue 2")
 }
+
+/// An embedded example by name.
+pub fn by_name(name: &str) -> Option<RunRequest> {
+    match name {
+        "excavator-16t-80c" => Some(default_request(80.0)),
+        "excavator-16t-90c" => Some(default_request(90.0)),
+        _ => None,
+    }
+}

@@ -17,6 +17,7 @@ pub mod events;
 pub mod examples;
 pub mod model;
 pub mod pipeline;
+pub mod problem;
 pub mod report;
 pub mod service;
 pub mod solutions;

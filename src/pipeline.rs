@@ -1,1 +1,442 @@
-//! PLACEHOLDER
+//! The run, stage by stage, as one ordered event stream. Transport calls [`prepare`]
+//! (validation and assembly: cheap, so a bad request is refused before any stream starts),
+//! then [`Prepared::run`] or [`Prepared::modes`] with a sink that writes each event out.
+
+use crate::analysis::{self, ComplexModes, ModeKind, NormalModes};
+use crate::assembly::{self, Assembled};
+use crate::error::InputError;
+use crate::events::*;
+use crate::model::{DirectMethod, InitialConditions, Limits, Model, RunRequest};
+use crate::report::{self, Indicators, MachineIndicators};
+use crate::solutions::classical::ClassicalModal;
+use crate::solutions::exact::ExactSolution;
+use crate::solutions::{direct, SolveError};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Eigenvector condition number above which the exact solution uses the matrix exponential.
+pub const MAX_EIGENVECTOR_CONDITION: f64 = 1e8;
+
+/// A validated, assembled run, ready to stream.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub request: RunRequest,
+    pub assembled: Assembled,
+    /// y0 = [q(0), q̇(0)].
+    pub y0: Vec<f64>,
+    pub limits: Limits,
+    pub request_hash: String,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// The summary was emitted; `verdict` is Some(passed) when criteria were given.
+    Completed { verdict: Option<bool> },
+    /// An `error` event was emitted.
+    Failed(ErrorEvent),
+    /// The sink or the control asked to stop; nothing more was emitted.
+    Cancelled,
+}
+
+/// Cancellation and the wall-time limit, checked between samples.
+#[derive(Debug, Clone)]
+pub struct Control {
+    pub cancel: Arc<AtomicBool>,
+    pub deadline: Option<Instant>,
+}
+
+impl Control {
+    pub fn new(max_wall_time_s: f64) -> Self {
+        Control {
+            cancel: Arc::new(AtomicBool::new(false)),
+            deadline: Instant::now().checked_add(Duration::from_secs_f64(max_wall_time_s)),
+        }
+    }
+
+    pub fn unlimited() -> Self {
+        Control {
+            cancel: Arc::new(AtomicBool::new(false)),
+            deadline: None,
+        }
+    }
+}
+
+/// Parse, validate and assemble. Every refusal is an [`InputError`] with pointers.
+pub fn prepare_bytes(bytes: &[u8], limits: &Limits) -> Result<Prepared, InputError> {
+    prepare(RunRequest::parse(bytes)?, limits)
+}
+
+/// Validate and assemble a parsed request.
+pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputError> {
+    request.check_settings(limits)?;
+    let assembled = assembly::assemble(&request.model, limits).map_err(InputError::Invalid)?;
+    let n = assembled.system.dofs();
+    if n > limits.max_dofs {
+        return Err(InputError::Limit(vec![crate::error::Violation::new(
+            "/model",
+            format!("{n} DOFs exceed the limit max_dofs = {}", limits.max_dofs),
+        )]));
+    }
+    let y0 = request
+        .initial_state(&assembled.system.coordinates)
+        .map_err(InputError::Invalid)?;
+    let canonical = serde_json::to_vec(&request).unwrap_or_default();
+    let request_hash = format!("sha256:{:x}", Sha256::digest(&canonical));
+    Ok(Prepared {
+        request,
+        assembled,
+        y0,
+        limits: limits.clone(),
+        request_hash,
+    })
+}
+
+fn matrix_rows(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
+}
+
+/// Stream errors of the numerics as `error` events.
+fn solve_error_event(e: &SolveError) -> ErrorEvent {
+    let (kind, t) = match e {
+        SolveError::Integrator { t, .. } => ("integrator", Some(*t)),
+        SolveError::StepLimit { t, .. } => ("step-limit", Some(*t)),
+        SolveError::NonFinite { t } => ("non-finite", Some(*t)),
+        SolveError::Stopped => ("stopped", None),
+        SolveError::Setup(_) => ("setup", None),
+    };
+    ErrorEvent {
+        kind: kind.to_string(),
+        detail: e.to_string(),
+        t,
+    }
+}
+
+/// A sink receives each event in order; `Break` means the consumer has gone away.
+pub type Sink<'a> = dyn FnMut(Event) -> ControlFlow<()> + 'a;
+
+macro_rules! emit {
+    ($sink:expr, $ev:expr) => {
+        if $sink($ev).is_break() {
+            return Outcome::Cancelled;
+        }
+    };
+}
+
+impl Prepared {
+    pub fn coordinates(&self) -> &[String] {
+        &self.assembled.system.coordinates
+    }
+
+    /// Number of samples the run will emit.
+    pub fn samples(&self) -> usize {
+        self.request.sampling.count()
+    }
+
+    fn initial_used(&self) -> InitialConditions {
+        let n = self.coordinates().len();
+        let mut ic = InitialConditions::default();
+        for (i, name) in self.coordinates().iter().enumerate() {
+            if self.y0[i] != 0.0 {
+                ic.displacement.insert(name.clone(), self.y0[i]);
+            }
+            if self.y0[n + i] != 0.0 {
+                ic.velocity.insert(name.clone(), self.y0[n + i]);
+            }
+        }
+        ic
+    }
+
+    fn run_event(&self) -> RunEvent {
+        let r = &self.request;
+        RunEvent {
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            schema_version: r
+                .schema_version
+                .clone()
+                .unwrap_or_else(|| crate::SCHEMA_VERSION.to_string()),
+            request_hash: self.request_hash.clone(),
+            model_kind: match r.model {
+                Model::Excavator(_) => "excavator",
+                Model::Matrices(_) => "matrices",
+            }
+            .to_string(),
+            coordinates: self.coordinates().to_vec(),
+            sampling: r.sampling.clone(),
+            samples: self.samples(),
+            direct: r.direct.clone(),
+            max_steps: self.limits.max_steps,
+            damping_threshold: r.damping_threshold,
+            initial: self.initial_used(),
+        }
+    }
+
+    fn system_event(&self) -> SystemEvent {
+        let sys = &self.assembled.system;
+        let x = self.assembled.excavator.as_ref();
+        let units = sys
+            .coordinates
+            .iter()
+            .map(|c| match (x.is_some(), c.as_str()) {
+                (true, "theta0") => "m",
+                (true, _) => "rad",
+                (false, _) => "-",
+            })
+            .map(String::from)
+            .collect();
+        SystemEvent {
+            coordinates: sys.coordinates.clone(),
+            units,
+            m: matrix_rows(&sys.m),
+            f: matrix_rows(&sys.f),
+            k: matrix_rows(&sys.k),
+            blocks: sys
+                .blocks()
+                .into_iter()
+                .map(|b| b.into_iter().map(|i| sys.coordinates[i].clone()).collect())
+                .collect(),
+            total_mass_kg: x.map(|x| x.total_mass_kg),
+            derived: x.map(|x| x.derived.clone()).unwrap_or_default(),
+            oil: x.map(|x| x.oil.clone()),
+            notes: x.map(|x| x.notes.clone()).unwrap_or_default(),
+        }
+    }
+
+    fn modes_event(&self, normal: &NormalModes, complex: &ComplexModes, exact: &ExactSolution) -> ModesEvent {
+        let names = self.coordinates();
+        ModesEvent {
+            normal: normal
+                .modes
+                .iter()
+                .map(|m| NormalModeView {
+                    shape_by_coordinate: names.iter().cloned().zip(m.shape.iter().copied()).collect(),
+                    dominant: names[m.dominant_coordinate].clone(),
+                    mode: m.clone(),
+                })
+                .collect(),
+            nonproportionality: normal.nonproportionality,
+            k_indefinite: normal.k_indefinite,
+            complex: complex
+                .modes
+                .iter()
+                .map(|m| ComplexModeView {
+                    dominant: names[m.dominant_coordinate].clone(),
+                    mode: m.clone(),
+                })
+                .collect(),
+            condition_number: complex.condition_number,
+            exact_method: exact.method(),
+            stable: is_stable(complex),
+        }
+    }
+
+    fn static_event(&self) -> StaticEvent {
+        match &self.assembled.excavator {
+            Some(x) => StaticEvent {
+                reactions: Some(x.statics.clone()),
+                ground: Some(x.ground.clone()),
+                chambers: x.chambers.clone(),
+            },
+            None => StaticEvent {
+                reactions: None,
+                ground: None,
+                chambers: Vec::new(),
+            },
+        }
+    }
+
+    /// The analysis stages shared by `run` and `modes`.
+    fn analyse(&self) -> Result<(NormalModes, ComplexModes, ExactSolution), ErrorEvent> {
+        let sys = &self.assembled.system;
+        let analysis_error = |e: String| ErrorEvent {
+            kind: "analysis".into(),
+            detail: e,
+            t: None,
+        };
+        let normal = analysis::normal_modes(sys).map_err(|e| analysis_error(e.to_string()))?;
+        let complex = analysis::complex_modes(sys).map_err(|e| analysis_error(e.to_string()))?;
+        let exact = ExactSolution::new(sys, &complex, &self.y0, MAX_EIGENVECTOR_CONDITION)
+            .map_err(|e| solve_error_event(&e))?;
+        Ok((normal, complex, exact))
+    }
+
+    /// `run`, `system`, `modes`, `static`: no time integration.
+    pub fn modes(&self, sink: &mut Sink<'_>) -> Outcome {
+        emit!(sink, Event::Run(self.run_event()));
+        emit!(sink, Event::System(self.system_event()));
+        let (normal, complex, exact) = match self.analyse() {
+            Ok(v) => v,
+            Err(e) => return fail(sink, e),
+        };
+        emit!(sink, Event::Modes(self.modes_event(&normal, &complex, &exact)));
+        emit!(sink, Event::Static(self.static_event()));
+        Outcome::Completed { verdict: None }
+    }
+
+    /// The whole run: the header events, every sample as soon as it exists, the summary.
+    pub fn run(&self, control: &Control, sink: &mut Sink<'_>) -> Outcome {
+        let started = Instant::now();
+        emit!(sink, Event::Run(self.run_event()));
+        emit!(sink, Event::System(self.system_event()));
+        let (normal, complex, mut exact) = match self.analyse() {
+            Ok(v) => v,
+            Err(e) => return fail(sink, e),
+        };
+        emit!(sink, Event::Modes(self.modes_event(&normal, &complex, &exact)));
+        emit!(sink, Event::Static(self.static_event()));
+
+        let sys = &self.assembled.system;
+        let n = sys.dofs();
+        let req = &self.request;
+        let classical = ClassicalModal::new(sys, &normal, &self.y0);
+        let machine = self.assembled.excavator.as_ref().map(|x| MachineIndicators {
+            statics: x.statics.clone(),
+            ground: x.ground.clone(),
+            chambers: x.chambers.clone(),
+        });
+        let method = req.direct.method;
+        let has_direct = method != DirectMethod::None;
+        let mut indicators = Indicators::new(
+            sys.coordinates.clone(),
+            req.damping_threshold,
+            has_direct,
+            machine,
+        );
+        let mut state = vec![0.0; 2 * n];
+        let mut q_classical = vec![0.0; n];
+        let mut stop: Option<ErrorEvent> = None;
+        let mut cancelled = false;
+
+        let mut on_sample = |_k: usize, t: f64, direct_y: Option<&[f64]>| -> ControlFlow<()> {
+            if control.cancel.load(Ordering::Relaxed) {
+                cancelled = true;
+                return ControlFlow::Break(());
+            }
+            if control.deadline.is_some_and(|d| Instant::now() > d) {
+                stop = Some(ErrorEvent {
+                    kind: "wall-time".into(),
+                    detail: format!(
+                        "the run exceeded the limit max_wall_time_s = {} s",
+                        self.limits.max_wall_time_s
+                    ),
+                    t: Some(t),
+                });
+                return ControlFlow::Break(());
+            }
+            exact.state_at(t, &mut state);
+            if state.iter().any(|v| !v.is_finite()) {
+                stop = Some(solve_error_event(&SolveError::NonFinite { t }));
+                return ControlFlow::Break(());
+            }
+            classical.displacement_at(t, &mut q_classical);
+            let direct_q = direct_y.map(|y| &y[..n]);
+            let far = indicators.push(t, &state, direct_q, &q_classical);
+            let ev = Event::Sample(SampleEvent {
+                t,
+                exact: state[..n].to_vec(),
+                direct: direct_q.map(|q| q.to_vec()),
+                far_track_n: far,
+            });
+            if sink(ev).is_break() {
+                cancelled = true;
+                return ControlFlow::Break(());
+            }
+            ControlFlow::Continue(())
+        };
+
+        let solver = if has_direct {
+            let result = direct::integrate(
+                sys,
+                &self.y0,
+                &req.direct,
+                &req.sampling,
+                self.limits.max_steps,
+                &mut |k, t, y| on_sample(k, t, Some(y)),
+            );
+            match result {
+                Ok(stats) => Some(stats),
+                Err(SolveError::Stopped) => None,
+                Err(e) => {
+                    if stop.is_none() && !cancelled {
+                        stop = Some(solve_error_event(&e));
+                    }
+                    None
+                }
+            }
+        } else {
+            for k in 0..self.samples() {
+                if on_sample(k, req.sampling.time(k), None).is_break() {
+                    break;
+                }
+            }
+            None
+        };
+        if cancelled {
+            return Outcome::Cancelled;
+        }
+        if let Some(e) = stop {
+            return fail(sink, e);
+        }
+
+        let ind = indicators.finish();
+        let stable = is_stable(&complex);
+        let min_damping = complex
+            .modes
+            .iter()
+            .map(|m| m.damping_ratio)
+            .fold(f64::INFINITY, f64::min);
+        let verdict = req
+            .criteria
+            .as_ref()
+            .map(|c| report::verdict(c, &ind, min_damping, stable));
+        let passed = verdict.as_ref().map(|v| v.passed);
+        let summary = SummaryEvent {
+            samples: self.samples(),
+            crosscheck: ind.crosscheck_max_rel_diff.map(|d| {
+                report::crosscheck(method.name(), req.direct.rtol, req.direct.atol, d)
+            }),
+            coordinates: ind.coordinates,
+            classical_modal: ind.classical,
+            stability: ind.stability,
+            pressures: ind.pressures,
+            solver,
+            wall_time_s: started.elapsed().as_secs_f64(),
+            verdict,
+        };
+        emit!(sink, Event::Summary(Box::new(summary)));
+        Outcome::Completed { verdict: passed }
+    }
+}
+
+fn is_stable(complex: &ComplexModes) -> bool {
+    complex
+        .modes
+        .iter()
+        .all(|m| m.kind == ModeKind::Underdamped || m.kind == ModeKind::Overdamped)
+}
+
+fn fail(sink: &mut Sink<'_>, e: ErrorEvent) -> Outcome {
+    let _ = sink(Event::Error(e.clone()));
+    Outcome::Failed(e)
+}
+
+/// Collect every event of a run (tests, `application/json` responses).
+pub fn collect(prepared: &Prepared, control: &Control) -> (Vec<Event>, Outcome) {
+    let mut events = Vec::new();
+    let outcome = prepared.run(control, &mut |e| {
+        events.push(e);
+        ControlFlow::Continue(())
+    });
+    (events, outcome)
+}
+
+/// Names of coordinates mapped to values, for readable output.
+pub fn by_name(names: &[String], values: &[f64]) -> BTreeMap<String, f64> {
+    names.iter().cloned().zip(values.iter().copied()).collect()
+}

@@ -1,1 +1,331 @@
-//! PLACEHOLDER
+//! Stage 5: indicators, accumulated sample by sample so that a run of any length streams
+//! in constant memory (MODEL.md §6-7): peak, RMS, dominant period, damping time, the
+//! cross-check, the far-track reaction and stability margin, chamber pressures, and the
+//! acceptance verdict.
+
+mod criteria;
+
+pub use criteria::verdict;
+
+use crate::assembly::{Chamber, GroundSprings, StaticReactions};
+use crate::events::{
+    ClassicalSummary, CoordinateSummary, Crosscheck, PressureSummary, StabilitySummary,
+};
+use std::collections::BTreeMap;
+
+/// Most zero crossings remembered per coordinate for the period estimate.
+const MAX_CROSSINGS: usize = 4096;
+
+/// Per-coordinate running state.
+#[derive(Debug, Clone)]
+struct CoordinateAcc {
+    peak: f64,
+    peak_time: f64,
+    sum_sq: f64,
+    /// Last time |q| exceeded threshold × (peak so far). Exact at the end: every exceedance
+    /// before the final peak time is superseded by the peak time itself.
+    damping_time: f64,
+    last: Option<(f64, f64)>,
+    crossings: Vec<f64>,
+    max_exact: f64,
+    max_direct_diff: f64,
+    max_classical_diff: f64,
+}
+
+impl CoordinateAcc {
+    fn new() -> Self {
+        CoordinateAcc {
+            peak: 0.0,
+            peak_time: 0.0,
+            sum_sq: 0.0,
+            damping_time: 0.0,
+            last: None,
+            crossings: Vec::new(),
+            max_exact: 0.0,
+            max_direct_diff: 0.0,
+            max_classical_diff: 0.0,
+        }
+    }
+
+    fn push(&mut self, t: f64, q: f64, threshold: f64) {
+        let a = q.abs();
+        if a > self.peak {
+            self.peak = a;
+            self.peak_time = t;
+        }
+        if a > threshold * self.peak && a > 0.0 {
+            self.damping_time = t;
+        }
+        self.sum_sq += q * q;
+        if let Some((t0, q0)) = self.last {
+            if (q0 < 0.0 && q >= 0.0) || (q0 > 0.0 && q <= 0.0) {
+                let tc = if q != q0 { t0 + (t - t0) * q0 / (q0 - q) } else { t };
+                if self.crossings.len() < MAX_CROSSINGS {
+                    self.crossings.push(tc);
+                }
+            }
+        }
+        if q != 0.0 {
+            self.last = Some((t, q));
+        }
+    }
+
+    /// Mean spacing of the zero crossings up to the damping time, doubled.
+    fn period(&self) -> Option<f64> {
+        let used: Vec<f64> = self
+            .crossings
+            .iter()
+            .copied()
+            .filter(|&tc| tc <= self.damping_time)
+            .collect();
+        if used.len() < 3 {
+            return None;
+        }
+        let span = used[used.len() - 1] - used[0];
+        Some(2.0 * span / (used.len() - 1) as f64)
+    }
+}
+
+/// What the excavator adds to the indicators.
+#[derive(Debug, Clone)]
+pub struct MachineIndicators {
+    pub statics: StaticReactions,
+    pub ground: GroundSprings,
+    pub chambers: Vec<Chamber>,
+}
+
+#[derive(Debug, Clone)]
+struct StabilityAcc {
+    far_min: f64,
+    far_min_time: f64,
+    near_max: f64,
+    pressure_min: Vec<f64>,
+    pressure_max: Vec<f64>,
+}
+
+/// Accumulates every indicator over the samples of one run.
+#[derive(Debug, Clone)]
+pub struct Indicators {
+    names: Vec<String>,
+    threshold: f64,
+    coords: Vec<CoordinateAcc>,
+    samples: usize,
+    has_direct: bool,
+    machine: Option<(MachineIndicators, StabilityAcc)>,
+}
+
+/// What the indicators conclude (parts of the `summary` event).
+#[derive(Debug, Clone)]
+pub struct IndicatorSummary {
+    pub coordinates: BTreeMap<String, CoordinateSummary>,
+    /// Worst direct-vs-exact relative difference, when a direct method ran.
+    pub crosscheck_max_rel_diff: Option<f64>,
+    pub classical: ClassicalSummary,
+    pub stability: Option<StabilitySummary>,
+    pub pressures: Vec<PressureSummary>,
+}
+
+impl Indicators {
+    pub fn new(
+        names: Vec<String>,
+        threshold: f64,
+        has_direct: bool,
+        machine: Option<MachineIndicators>,
+    ) -> Self {
+        let n = names.len();
+        let machine = machine.map(|m| {
+            let np = m.chambers.len();
+            (
+                m,
+                StabilityAcc {
+                    far_min: f64::INFINITY,
+                    far_min_time: 0.0,
+                    near_max: f64::NEG_INFINITY,
+                    pressure_min: vec![f64::INFINITY; np],
+                    pressure_max: vec![f64::NEG_INFINITY; np],
+                },
+            )
+        });
+        Indicators {
+            names,
+            threshold,
+            coords: vec![CoordinateAcc::new(); n],
+            samples: 0,
+            has_direct,
+            machine,
+        }
+    }
+
+    /// Track reactions (near, far) at a state [q, q̇] (MODEL.md §6):
+    /// R±(t) = R±,static − k_o (θ0 ± a θ1) − b_o (θ̇0 ± a θ̇1).
+    fn reactions(m: &MachineIndicators, state: &[f64]) -> (f64, f64) {
+        let n = state.len() / 2;
+        let (q0, q1, v0, v1) = (state[0], state[1], state[n], state[n + 1]);
+        let g = &m.ground;
+        let a = g.half_gauge_m;
+        let near = m.statics.near_track_n
+            - g.k_o_n_per_m * (q0 + a * q1)
+            - g.b_o_ns_per_m * (v0 + a * v1);
+        let far = m.statics.far_track_n
+            - g.k_o_n_per_m * (q0 - a * q1)
+            - g.b_o_ns_per_m * (v0 - a * v1);
+        (near, far)
+    }
+
+    /// Add one sample. `exact` is the state [q, q̇]; returns the far-track reaction for an
+    /// excavator.
+    pub fn push(
+        &mut self,
+        t: f64,
+        exact: &[f64],
+        direct: Option<&[f64]>,
+        classical: &[f64],
+    ) -> Option<f64> {
+        self.samples += 1;
+        for (i, acc) in self.coords.iter_mut().enumerate() {
+            let q = exact[i];
+            acc.push(t, q, self.threshold);
+            acc.max_exact = acc.max_exact.max(q.abs());
+            if let Some(d) = direct {
+                acc.max_direct_diff = acc.max_direct_diff.max((d[i] - q).abs());
+            }
+            acc.max_classical_diff = acc.max_classical_diff.max((classical[i] - q).abs());
+        }
+        let (m, s) = self.machine.as_mut()?;
+        let (near, far) = Self::reactions(m, exact);
+        if far < s.far_min {
+            s.far_min = far;
+            s.far_min_time = t;
+        }
+        s.near_max = s.near_max.max(near);
+        for (j, ch) in m.chambers.iter().enumerate() {
+            let p = ch.static_pressure_pa + ch.dp_per_rad * exact[ch.coordinate];
+            s.pressure_min[j] = s.pressure_min[j].min(p);
+            s.pressure_max[j] = s.pressure_max[j].max(p);
+        }
+        Some(far)
+    }
+
+    fn relative(diff: f64, scale: f64) -> f64 {
+        if scale > 0.0 {
+            diff / scale
+        } else {
+            diff
+        }
+    }
+
+    pub fn finish(&self) -> IndicatorSummary {
+        let mut coordinates = BTreeMap::new();
+        let mut worst_direct: f64 = 0.0;
+        let mut worst_classical: f64 = 0.0;
+        let count = self.samples.max(1) as f64;
+        for (name, acc) in self.names.iter().zip(&self.coords) {
+            let direct = self
+                .has_direct
+                .then(|| Self::relative(acc.max_direct_diff, acc.max_exact));
+            let classical = Self::relative(acc.max_classical_diff, acc.max_exact);
+            worst_direct = worst_direct.max(direct.unwrap_or(0.0));
+            worst_classical = worst_classical.max(classical);
+            coordinates.insert(
+                name.clone(),
+                CoordinateSummary {
+                    peak: acc.peak,
+                    peak_time_s: acc.peak_time,
+                    rms: (acc.sum_sq / count).sqrt(),
+                    period_s: acc.period(),
+                    damping_time_s: acc.damping_time,
+                    crosscheck_rel_diff: direct,
+                    classical_rel_diff: classical,
+                },
+            );
+        }
+        let (stability, pressures) = match &self.machine {
+            None => (None, Vec::new()),
+            Some((m, s)) => {
+                let far_static = m.statics.far_track_n;
+                let stability = StabilitySummary {
+                    far_track_static_n: far_static,
+                    far_track_min_n: s.far_min,
+                    far_track_min_time_s: s.far_min_time,
+                    near_track_max_n: s.near_max,
+                    margin: s.far_min / far_static,
+                    lift_off: s.far_min <= 0.0,
+                    static_stability_ratio: m.statics.stability_ratio,
+                };
+                let pressures = m
+                    .chambers
+                    .iter()
+                    .enumerate()
+                    .map(|(j, ch)| PressureSummary {
+                        name: ch.name.clone(),
+                        static_pa: ch.static_pressure_pa,
+                        min_pa: s.pressure_min[j],
+                        max_pa: s.pressure_max[j],
+                        max_abs_change_pa: (s.pressure_max[j] - ch.static_pressure_pa)
+                            .abs()
+                            .max((s.pressure_min[j] - ch.static_pressure_pa).abs()),
+                    })
+                    .collect();
+                (Some(stability), pressures)
+            }
+        };
+        IndicatorSummary {
+            coordinates,
+            crosscheck_max_rel_diff: self.has_direct.then_some(worst_direct),
+            classical: ClassicalSummary {
+                max_rel_diff: worst_classical,
+            },
+            stability,
+            pressures,
+        }
+    }
+}
+
+/// What the cross-check promises, stated in the terms the tolerances mean.
+pub fn crosscheck(method: &str, rtol: f64, atol: f64, max_rel_diff: f64) -> Crosscheck {
+    Crosscheck {
+        method: method.to_string(),
+        max_rel_diff,
+        note: format!(
+            "rtol = {rtol:e}, atol = {atol:e} bound the local error per step; the global \
+             difference from the exact solution accumulates over the run (typically \
+             10²-10³ × rtol for lightly damped modes)"
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn damping_time_and_period_of_a_decaying_cosine() {
+        // q = e^{-t} cos(2π t): peak 1 at t = 0, |q| < 0.05 for good once e^{-t} < 0.05
+        // near t = ln 20 ≈ 3.0 (the last crest above 0.05 is the one just before).
+        let mut acc = CoordinateAcc::new();
+        let dt = 1e-3;
+        for k in 0..=10_000 {
+            let t = k as f64 * dt;
+            acc.push(t, (-t).exp() * (2.0 * std::f64::consts::PI * t).cos(), 0.05);
+        }
+        assert!((acc.peak - 1.0).abs() < 1e-12);
+        assert!(
+            acc.damping_time > 2.4 && acc.damping_time <= 20f64.ln(),
+            "{}",
+            acc.damping_time
+        );
+        let p = acc.period().expect("oscillates");
+        assert!((p - 1.0).abs() < 1e-3, "period {p}");
+    }
+
+    #[test]
+    fn over_damped_signal_has_no_period() {
+        let mut acc = CoordinateAcc::new();
+        for k in 0..=1000 {
+            let t = k as f64 * 0.01;
+            acc.push(t, (-t).exp(), 0.05);
+        }
+        assert_eq!(acc.period(), None);
+        assert!((acc.damping_time - 2.99).abs() < 0.011, "{}", acc.damping_time);
+    }
+}
