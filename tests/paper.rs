@@ -1,0 +1,112 @@
+//! The paper's findings on the default machine (MODEL.md §9; Janošević et al. 2018, §4.1)
+//! and the cross-check of every direct method against the exact modal solution.
+
+mod common;
+
+use common::*;
+use excavator_dyn::events::{Event, ModesEvent, SummaryEvent};
+use excavator_dyn::examples::default_request;
+use excavator_dyn::model::DirectMethod;
+
+fn default_run(temperature_c: f64, method: DirectMethod, rtol: f64) -> Vec<Event> {
+    let mut req = default_request(temperature_c);
+    req.direct.method = method;
+    req.direct.rtol = rtol;
+    req.direct.atol = rtol * 1e-2;
+    run_request(req).0
+}
+
+fn modes(events: &[Event]) -> &ModesEvent {
+    events
+        .iter()
+        .find_map(|e| match e {
+            Event::Modes(m) => Some(m),
+            _ => None,
+        })
+        .expect("modes event")
+}
+
+fn crosscheck(s: &SummaryEvent) -> f64 {
+    s.crosscheck.as_ref().expect("direct ran").max_rel_diff
+}
+
+#[test]
+fn damping_time_is_about_four_seconds_at_80c() {
+    let events = default_run(80.0, DirectMethod::None, 1e-8);
+    let s = summary(&events);
+    for c in ["theta0", "theta1", "theta4"] {
+        let dt = s.coordinates[c].damping_time_s;
+        // Paper §4.1: "approximately the same and it amounts to 4 s".
+        assert!((3.0..=5.0).contains(&dt), "{c}: damping time {dt} s");
+    }
+    // "Only the generalized boom coordinate … has a longer damping period."
+    let boom = s.coordinates["theta3"].damping_time_s;
+    for c in ["theta0", "theta1", "theta4"] {
+        assert!(
+            boom >= s.coordinates[c].damping_time_s - 0.05,
+            "theta3 {boom} s shorter than {c}"
+        );
+    }
+}
+
+#[test]
+fn hotter_oil_gives_longer_periods_and_larger_amplitudes() {
+    let cold = default_run(80.0, DirectMethod::None, 1e-8);
+    let hot = default_run(90.0, DirectMethod::None, 1e-8);
+    let (c, h) = (summary(&cold), summary(&hot));
+    for name in ["theta0", "theta1", "theta3", "theta4"] {
+        let (pc, ph) = (
+            c.coordinates[name].period_s.expect("oscillates at 80 °C"),
+            h.coordinates[name].period_s.expect("oscillates at 90 °C"),
+        );
+        assert!(ph > pc, "{name}: period {ph} s at 90 °C not above {pc} s at 80 °C");
+        let (rc, rh) = (c.coordinates[name].rms, h.coordinates[name].rms);
+        assert!(rh > rc, "{name}: RMS {rh} at 90 °C not above {rc} at 80 °C");
+    }
+}
+
+#[test]
+fn default_machine_is_damped_and_keeps_both_tracks_down() {
+    for t in [80.0, 90.0] {
+        let events = default_run(t, DirectMethod::None, 1e-8);
+        let m = modes(&events);
+        assert!(m.stable, "{t} °C: not every Re λ < 0");
+        assert!(m.complex.iter().all(|c| c.mode.re < 0.0));
+        let st = summary(&events).stability.as_ref().expect("excavator");
+        assert!(!st.lift_off, "{t} °C: far track lifts off");
+        assert!(st.margin > 0.0 && st.margin < 1.0, "margin {}", st.margin);
+    }
+}
+
+#[test]
+fn bdf_at_rtol_1e8_agrees_with_exact_within_1e5() {
+    let events = default_run(80.0, DirectMethod::Bdf, 1e-8);
+    let d = crosscheck(summary(&events));
+    assert!(d <= 1e-5, "bdf rtol 1e-8: {d}");
+}
+
+#[test]
+fn every_diffsol_method_at_rtol_1e10_agrees_within_1e6() {
+    for m in [DirectMethod::Bdf, DirectMethod::TrBdf2, DirectMethod::Esdirk34] {
+        let events = default_run(80.0, m, 1e-10);
+        let d = crosscheck(summary(&events));
+        assert!(d <= 1e-6, "{} rtol 1e-10: {d}", m.name());
+    }
+}
+
+#[test]
+fn generalized_alpha_converges_at_second_order_on_the_default_machine() {
+    let mut errs = Vec::new();
+    for step in [1e-3, 5e-4, 2.5e-4] {
+        let mut req = default_request(80.0);
+        req.sampling.t_end_s = 2.0;
+        req.direct.method = DirectMethod::GeneralizedAlpha;
+        req.direct.step_s = Some(step);
+        let events = run_request(req).0;
+        errs.push(crosscheck(summary(&events)));
+    }
+    for w in errs.windows(2) {
+        let ratio = w[0] / w[1];
+        assert!((3.2..=4.8).contains(&ratio), "error ratio {ratio} ({errs:?})");
+    }
+}

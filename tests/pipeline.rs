@@ -1,0 +1,270 @@
+//! The run event stream end to end: order, fields clients rely on, validation of the
+//! matrices model and the run settings, criteria and the CLI's exit codes.
+
+mod common;
+
+use common::*;
+use excavator_dyn::events::Event;
+use excavator_dyn::pipeline::Outcome;
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+#[test]
+fn events_come_in_the_documented_order() {
+    let (events, outcome) = run_json(TWO_DOF);
+    assert_eq!(outcome, Outcome::Completed { verdict: None });
+    let names: Vec<&str> = events.iter().map(|e| e.name()).collect();
+    assert_eq!(&names[..4], ["run", "system", "modes", "static"]);
+    assert_eq!(names.last(), Some(&"summary"));
+    let samples = names.iter().filter(|n| **n == "sample").count();
+    // 5 s at 0.01 s: 501 samples, t = 0 and t = 5 included.
+    assert_eq!(samples, 501);
+    assert!(names[4..names.len() - 1].iter().all(|n| *n == "sample"));
+}
+
+#[test]
+fn fields_clients_rely_on_are_present() {
+    let (events, _) = run_json(TWO_DOF);
+    let json: Vec<serde_json::Value> = events
+        .iter()
+        .map(|e| serde_json::to_value(e).expect("serializes"))
+        .collect();
+    let run = &json[0];
+    assert_eq!(run["event"], "run");
+    assert_eq!(run["schema_version"], excavator_dyn::SCHEMA_VERSION);
+    assert!(run["request_hash"].as_str().unwrap().starts_with("sha256:"));
+    let modes = &json[2];
+    let c0 = &modes["complex"][0];
+    for key in ["re", "im", "frequency_hz", "damping_ratio", "dominant_coordinate"] {
+        assert!(c0.get(key).is_some(), "modes.complex[0].{key} missing: {c0}");
+    }
+    let s = &json[4];
+    assert_eq!(s["event"], "sample");
+    assert_eq!(s["t"], 0.0);
+    assert_eq!(s["exact"].as_array().unwrap().len(), 2);
+    assert_eq!(s["direct"].as_array().unwrap().len(), 2);
+    let sum = json.last().unwrap();
+    assert!(sum["crosscheck"]["max_rel_diff"].as_f64().unwrap() < 1e-4);
+    for key in ["peak", "peak_time_s", "rms", "period_s", "damping_time_s"] {
+        assert!(
+            sum["coordinates"]["x1"].get(key).is_some(),
+            "summary.coordinates.x1.{key} missing"
+        );
+    }
+}
+
+#[test]
+fn first_sample_is_the_initial_state_and_peak_is_consistent() {
+    let (events, _) = run_json(TWO_DOF);
+    let first = events
+        .iter()
+        .find_map(|e| match e {
+            Event::Sample(s) => Some(s),
+            _ => None,
+        })
+        .unwrap();
+    assert!((first.exact[0] - 0.01).abs() < 1e-12, "{:?}", first.exact);
+    assert!(first.exact[1].abs() < 1e-12);
+    let s = summary(&events);
+    // Released from rest at 0.01, the peak of x1 is its initial value (the system only loses energy).
+    assert!((s.coordinates["x1"].peak - 0.01).abs() < 1e-9);
+    assert_eq!(s.coordinates["x1"].peak_time_s, 0.0);
+}
+
+#[test]
+fn matrices_validation_names_pointer_and_reason() {
+    let cases: &[(&str, &str, &str)] = &[
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a","b"],"M":[[1,0],[0,1]],"F":[[0,0],[0,0]],"K":[[1,0]]}}"#,
+            "/model/K",
+            "must have 2 rows",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a","b"],"M":[[1,0],[0,1]],"F":[[0,0],[0]],"K":[[1,0],[0,1]]}}"#,
+            "/model/F/1",
+            "must have 2 entries",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a","b"],"M":[[1,0],[0,-1]],"F":[[0,0],[0,0]],"K":[[1,0],[0,1]]}}"#,
+            "/model/M",
+            "positive definite",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a","b"],"M":[[1,0.5],[0,1]],"F":[[0,0],[0,0]],"K":[[1,0],[0,1]]}}"#,
+            "/model/M/0/1",
+            "symmetric",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[0]],"K":[[1]]},"initial":{"velocity":{"b":1}}}"#,
+            "/initial/velocity/b",
+            "unknown coordinate",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[0]],"K":[[1]]},"sampling":{"t_end_s":0}}"#,
+            "/sampling/t_end_s",
+            "must be positive",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[0]],"K":[[1]]},"sampling":{"t_end_s":-1}}"#,
+            "/sampling/t_end_s",
+            "must be positive",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[0]],"K":[[1]]},"sampling":{"t_end_s":3000,"interval_s":0.00001}}"#,
+            "/sampling",
+            "max_samples",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a","a"],"M":[[1,0],[0,1]],"F":[[0,0],[0,0]],"K":[[1,0],[0,1]]}}"#,
+            "/model/coordinates/1",
+            "duplicate",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[0]],"K":[[1]],"extra":1}}"#,
+            "/model",
+            "unknown field `extra`",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[0]],"K":[["x"]]}}"#,
+            "/model/K/0/0",
+            "invalid type",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[0]],"K":[[1e400]]}}"#,
+            "/model/K/0/0",
+            "number out of range",
+        ),
+        (
+            r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[0]],"K":[[1]]},"direct":{"method":"rk4"}}"#,
+            "/direct/method",
+            "unknown variant",
+        ),
+    ];
+    for (json, pointer, reason) in cases {
+        let v = violations(json);
+        assert!(
+            v.iter().any(|(p, d)| p == pointer && d.contains(reason)),
+            "expected {pointer}: …{reason}… for {json}, got {v:?}"
+        );
+    }
+}
+
+#[test]
+fn nan_spelled_as_a_string_is_a_type_error() {
+    let v = violations(
+        r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[["NaN"]],"F":[[0]],"K":[[1]]}}"#,
+    );
+    assert_eq!(v[0].0, "/model/M/0/0");
+}
+
+#[test]
+fn unstable_system_is_reported_not_hidden() {
+    // Negative damping: Re λ > 0; the run completes and says so.
+    let json = r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[-0.2]],"K":[[4]]},
+                   "initial":{"displacement":{"a":1}},"sampling":{"t_end_s":2,"interval_s":0.01},
+                   "criteria":{"require_stable":true}}"#;
+    let (events, outcome) = run_json(json);
+    assert_eq!(outcome, Outcome::Completed { verdict: Some(false) });
+    let modes = events
+        .iter()
+        .find_map(|e| match e {
+            Event::Modes(m) => Some(m),
+            _ => None,
+        })
+        .unwrap();
+    assert!(!modes.stable);
+    assert!(modes.complex[0].mode.re > 0.0);
+}
+
+#[test]
+fn criteria_verdict_lists_each_criterion() {
+    let mut req: serde_json::Value = serde_json::from_str(TWO_DOF).unwrap();
+    req["criteria"] = serde_json::json!({"max_crosscheck_rel_diff": 1e-3, "max_damping_time_s": 0.5});
+    let (events, outcome) = run_json(&req.to_string());
+    assert_eq!(outcome, Outcome::Completed { verdict: Some(false) });
+    let v = summary(&events).verdict.as_ref().unwrap();
+    assert_eq!(v.criteria.len(), 2);
+    let by = |n: &str| v.criteria.iter().find(|c| c.name == n).unwrap();
+    assert!(by("max_crosscheck_rel_diff").passed);
+    // ζ ≈ 0.03 at ~1 Hz decays over several seconds: 0.5 s cannot pass.
+    assert!(!by("max_damping_time_s").passed);
+    assert!(by("max_damping_time_s").value.unwrap() > 0.5);
+}
+
+fn cli(args: &[&str], stdin: &str) -> (i32, String, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_excavator-dyn"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("binary runs");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn cli_run_streams_ndjson_and_exits_zero() {
+    let (code, out, _) = cli(&["run", "-"], TWO_DOF);
+    assert_eq!(code, 0);
+    let lines: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("each line is JSON"))
+        .collect();
+    assert_eq!(lines[0]["event"], "run");
+    assert_eq!(lines.last().unwrap()["event"], "summary");
+    assert_eq!(lines.len(), 4 + 501 + 1);
+}
+
+#[test]
+fn cli_invalid_input_exits_two_with_problem_on_stderr() {
+    let (code, out, err) = cli(&["run", "-"], r#"{"model":{"kind":"matrices"}"#);
+    assert_eq!(code, 2);
+    assert!(out.is_empty(), "nothing on stdout: {out}");
+    let p: serde_json::Value = serde_json::from_str(&err).expect("problem JSON");
+    assert_eq!(p["status"], 400);
+    assert!(p["line"].as_u64().is_some());
+
+    let (code, out, err) = cli(
+        &["run", "-"],
+        r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[0]],"F":[[0]],"K":[[1]]}}"#,
+    );
+    assert_eq!(code, 2);
+    assert!(out.is_empty());
+    let p: serde_json::Value = serde_json::from_str(&err).expect("problem JSON");
+    assert_eq!(p["status"], 422);
+    assert_eq!(p["errors"][0]["pointer"], "/model/M");
+}
+
+#[test]
+fn cli_failed_criterion_exits_three() {
+    let mut req: serde_json::Value = serde_json::from_str(TWO_DOF).unwrap();
+    req["criteria"] = serde_json::json!({"max_damping_time_s": 0.1});
+    let (code, out, _) = cli(&["run", "-"], &req.to_string());
+    assert_eq!(code, 3);
+    let last: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    assert_eq!(last["verdict"]["passed"], false);
+}
+
+#[test]
+fn cli_validate_and_modes() {
+    let (code, _, _) = cli(&["validate", "-"], TWO_DOF);
+    assert_eq!(code, 0);
+    let (code, out, _) = cli(&["modes", "-"], TWO_DOF);
+    assert_eq!(code, 0);
+    let names: Vec<String> = out
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["event"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(names, ["run", "system", "modes", "static"]);
+}
