@@ -46,6 +46,17 @@ pub enum Command {
         /// Request JSON file, or - for standard input.
         file: String,
     },
+    /// Run a parameter sweep (FILE, or - for stdin): NDJSON `sweep`, `case` × N, `sweep_summary`.
+    Sweep {
+        /// Sweep request JSON file, or - for standard input.
+        file: String,
+        /// Evaluate only every N-th case starting at I (e.g. 0/4), overriding the request.
+        #[arg(long)]
+        shard: Option<crate::sweep::Shard>,
+        /// Worker threads (default: the number of CPUs).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// Print the run request of the embedded 16 t machine.
     Example {
         /// Oil temperature [°C] (the paper's cases: 80 and 90).
@@ -89,12 +100,12 @@ fn prepare(file: &str) -> Result<pipeline::Prepared, ExitCode> {
     })
 }
 
-/// Write events as NDJSON to stdout, flushing each line; a closed pipe stops the run.
-fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
+/// Write values as NDJSON to stdout, flushing each line; a closed pipe stops the run.
+fn ndjson_writer<T: serde::Serialize>() -> impl FnMut(&T) -> ControlFlow<()> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    move |ev: Event| {
-        let ok = serde_json::to_writer(&mut out, &ev).is_ok()
+    move |ev: &T| {
+        let ok = serde_json::to_writer(&mut out, ev).is_ok()
             && out.write_all(b"\n").is_ok()
             && out.flush().is_ok();
         if ok {
@@ -103,6 +114,11 @@ fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
             ControlFlow::Break(())
         }
     }
+}
+
+fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
+    let mut write = ndjson_writer::<Event>();
+    move |ev: Event| write(&ev)
 }
 
 fn exit_for(outcome: Outcome) -> ExitCode {
@@ -140,6 +156,41 @@ pub fn main_with(cli: Cli) -> ExitCode {
             Ok(_) => ExitCode::SUCCESS,
             Err(code) => code,
         },
+        Command::Sweep { file, shard, jobs } => {
+            let bytes = match read_input(&file) {
+                Ok(b) => b,
+                Err(e) => {
+                    eprintln!("excavator-dyn: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let sweep = match crate::sweep::prepare(&bytes, &Limits::default(), shard) {
+                Ok(s) => s,
+                Err(e) => {
+                    print_problem(&e);
+                    return ExitCode::from(2);
+                }
+            };
+            let workers =
+                jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let control = Control::unlimited();
+            let mut failed = false;
+            let mut verdict_failed = false;
+            let mut write = ndjson_writer();
+            let outcome = sweep.run(workers, &control, &mut |ev| {
+                if let crate::sweep::SweepEvent::SweepSummary(s) = &ev {
+                    failed = s.failed > 0;
+                    verdict_failed = s.verdict_failed > 0;
+                }
+                write(&ev)
+            });
+            match outcome {
+                Outcome::Completed { .. } if failed => ExitCode::from(1),
+                Outcome::Completed { .. } if verdict_failed => ExitCode::from(3),
+                Outcome::Completed { .. } => ExitCode::SUCCESS,
+                _ => ExitCode::from(1),
+            }
+        }
         Command::Example {
             temperature_c,
             name,

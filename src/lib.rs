@@ -21,6 +21,7 @@ pub mod problem;
 pub mod report;
 pub mod service;
 pub mod solutions;
+pub mod sweep;
 pub mod system;
 
 /// The version of the request/event contract. Echoed in every `run` event.

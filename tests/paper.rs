@@ -59,7 +59,10 @@ fn hotter_oil_gives_longer_periods_and_larger_amplitudes() {
             c.coordinates[name].period_s.expect("oscillates at 80 °C"),
             h.coordinates[name].period_s.expect("oscillates at 90 °C"),
         );
-        assert!(ph > pc, "{name}: period {ph} s at 90 °C not above {pc} s at 80 °C");
+        assert!(
+            ph > pc,
+            "{name}: period {ph} s at 90 °C not above {pc} s at 80 °C"
+        );
         let (rc, rh) = (c.coordinates[name].rms, h.coordinates[name].rms);
         assert!(rh > rc, "{name}: RMS {rh} at 90 °C not above {rc} at 80 °C");
     }
@@ -87,7 +90,11 @@ fn bdf_at_rtol_1e8_agrees_with_exact_within_1e5() {
 
 #[test]
 fn every_diffsol_method_at_rtol_1e10_agrees_within_1e6() {
-    for m in [DirectMethod::Bdf, DirectMethod::TrBdf2, DirectMethod::Esdirk34] {
+    for m in [
+        DirectMethod::Bdf,
+        DirectMethod::TrBdf2,
+        DirectMethod::Esdirk34,
+    ] {
         let events = default_run(80.0, m, 1e-10);
         let d = crosscheck(summary(&events));
         assert!(d <= 1e-6, "{} rtol 1e-10: {d}", m.name());
@@ -107,6 +114,9 @@ fn generalized_alpha_converges_at_second_order_on_the_default_machine() {
     }
     for w in errs.windows(2) {
         let ratio = w[0] / w[1];
-        assert!((3.2..=4.8).contains(&ratio), "error ratio {ratio} ({errs:?})");
+        assert!(
+            (3.2..=4.8).contains(&ratio),
+            "error ratio {ratio} ({errs:?})"
+        );
     }
 }

@@ -35,8 +35,17 @@ fn fields_clients_rely_on_are_present() {
     assert!(run["request_hash"].as_str().unwrap().starts_with("sha256:"));
     let modes = &json[2];
     let c0 = &modes["complex"][0];
-    for key in ["re", "im", "frequency_hz", "damping_ratio", "dominant_coordinate"] {
-        assert!(c0.get(key).is_some(), "modes.complex[0].{key} missing: {c0}");
+    for key in [
+        "re",
+        "im",
+        "frequency_hz",
+        "damping_ratio",
+        "dominant_coordinate",
+    ] {
+        assert!(
+            c0.get(key).is_some(),
+            "modes.complex[0].{key} missing: {c0}"
+        );
     }
     let s = &json[4];
     assert_eq!(s["event"], "sample");
@@ -164,7 +173,12 @@ fn unstable_system_is_reported_not_hidden() {
                    "initial":{"displacement":{"a":1}},"sampling":{"t_end_s":2,"interval_s":0.01},
                    "criteria":{"require_stable":true}}"#;
     let (events, outcome) = run_json(json);
-    assert_eq!(outcome, Outcome::Completed { verdict: Some(false) });
+    assert_eq!(
+        outcome,
+        Outcome::Completed {
+            verdict: Some(false)
+        }
+    );
     let modes = events
         .iter()
         .find_map(|e| match e {
@@ -179,9 +193,15 @@ fn unstable_system_is_reported_not_hidden() {
 #[test]
 fn criteria_verdict_lists_each_criterion() {
     let mut req: serde_json::Value = serde_json::from_str(TWO_DOF).unwrap();
-    req["criteria"] = serde_json::json!({"max_crosscheck_rel_diff": 1e-3, "max_damping_time_s": 0.5});
+    req["criteria"] =
+        serde_json::json!({"max_crosscheck_rel_diff": 1e-3, "max_damping_time_s": 0.5});
     let (events, outcome) = run_json(&req.to_string());
-    assert_eq!(outcome, Outcome::Completed { verdict: Some(false) });
+    assert_eq!(
+        outcome,
+        Outcome::Completed {
+            verdict: Some(false)
+        }
+    );
     let v = summary(&events).verdict.as_ref().unwrap();
     assert_eq!(v.criteria.len(), 2);
     let by = |n: &str| v.criteria.iter().find(|c| c.name == n).unwrap();
@@ -264,7 +284,12 @@ fn cli_validate_and_modes() {
     assert_eq!(code, 0);
     let names: Vec<String> = out
         .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["event"].as_str().unwrap().to_string())
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["event"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
         .collect();
     assert_eq!(names, ["run", "system", "modes", "static"]);
 }

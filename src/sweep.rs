@@ -1,0 +1,493 @@
+//! Parameter sweeps (the paper's oil-temperature study, and every study like it): a base
+//! run request, a set of RFC 6901 pointers into it with the values each takes, the
+//! Cartesian product of those as cases, each run through the same pipeline. A shard
+//! `I/N` evaluates every N-th case from I, so the shards' outputs concatenate to the whole.
+
+use crate::analysis::ComplexMode;
+use crate::error::{pointer_token, InputError, Violation};
+use crate::events::{Event, SummaryEvent};
+use crate::model::{Limits, RunRequest};
+use crate::pipeline::{self, Control, Outcome, Prepared};
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc;
+
+/// A sweep request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SweepRequest {
+    /// The run request every case starts from.
+    #[schemars(with = "RunRequest")]
+    pub base: Value,
+    /// For each JSON pointer into `base`, the values it takes.
+    pub vary: BTreeMap<String, Values>,
+    /// Evaluate only the cases k with k mod count = index.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
+}
+
+/// The values one pointer takes: a list, or `steps` evenly spaced numbers from `from` to `to`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(untagged)]
+pub enum Values {
+    List(Vec<Value>),
+    Range(Range),
+}
+
+/// Evenly spaced numbers, both ends included.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Range {
+    pub from: f64,
+    pub to: f64,
+    /// Number of values (≥ 2), or 1 for `from` alone.
+    pub steps: usize,
+}
+
+/// Shard `index` of `count`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    /// `I/N`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (i, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("a shard is I/N, got {s:?}"))?;
+        let index = i
+            .trim()
+            .parse()
+            .map_err(|_| format!("bad shard index {i:?}"))?;
+        let count: usize = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("bad shard count {n:?}"))?;
+        if count == 0 || index >= count {
+            return Err(format!("a shard I/N needs 0 ≤ I < N, got {s}"));
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+/// One line of a sweep's stream.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum SweepEvent {
+    /// What will be evaluated.
+    Sweep(SweepHeader),
+    /// One finished case.
+    Case(Box<CaseEvent>),
+    /// The ranges over the cases of this shard.
+    SweepSummary(SweepSummary),
+    /// A case failed part-way.
+    Error(CaseError),
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct SweepHeader {
+    /// Cases in the whole sweep.
+    pub total_cases: usize,
+    /// Cases in this shard.
+    pub cases: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
+    pub pointers: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct CaseEvent {
+    /// Index in the whole sweep (row-major over `vary`, first pointer slowest).
+    pub index: usize,
+    /// The value used for each pointer.
+    pub values: BTreeMap<String, Value>,
+    /// Complex modes of the case.
+    pub modes: Vec<ComplexMode>,
+    /// The run's summary.
+    pub summary: SummaryEvent,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct CaseError {
+    pub index: usize,
+    pub detail: String,
+}
+
+/// Smallest and largest value of one indicator over the cases.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
+pub struct MinMax {
+    pub min: f64,
+    pub max: f64,
+}
+
+impl MinMax {
+    fn add(slot: &mut Option<MinMax>, v: f64) {
+        if !v.is_finite() {
+            return;
+        }
+        *slot = Some(match *slot {
+            None => MinMax { min: v, max: v },
+            Some(m) => MinMax {
+                min: m.min.min(v),
+                max: m.max.max(v),
+            },
+        });
+    }
+}
+
+/// Ranges of the headline indicators over the evaluated cases.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema, Default)]
+pub struct SweepSummary {
+    pub cases: usize,
+    pub failed: usize,
+    /// Per coordinate: peak, period, damping time ranges.
+    pub coordinates: BTreeMap<String, CoordinateRanges>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stability_margin: Option<MinMax>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crosscheck_max_rel_diff: Option<MinMax>,
+    /// Cases whose criteria verdict failed.
+    pub verdict_failed: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema, Default)]
+pub struct CoordinateRanges {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak: Option<MinMax>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub period_s: Option<MinMax>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damping_time_s: Option<MinMax>,
+}
+
+/// A validated sweep: every case of the shard prepared (so a bad value is refused up front).
+pub struct PreparedSweep {
+    pub header: SweepHeader,
+    pub cases: Vec<(usize, BTreeMap<String, Value>, Prepared)>,
+}
+
+fn expand(v: &Values) -> Vec<Value> {
+    match v {
+        Values::List(l) => l.clone(),
+        Values::Range(r) => (0..r.steps)
+            .map(|i| {
+                let x = if r.steps == 1 {
+                    r.from
+                } else {
+                    r.from + (r.to - r.from) * i as f64 / (r.steps - 1) as f64
+                };
+                serde_json::json!(x)
+            })
+            .collect(),
+    }
+}
+
+/// Set `value` at `pointer` in `doc`; the parent must exist (a missing last key is added).
+fn set_pointer(doc: &mut Value, pointer: &str, value: Value) -> Result<(), String> {
+    if pointer.is_empty() || !pointer.starts_with('/') {
+        return Err("must be a JSON pointer starting with /".into());
+    }
+    let (parent, last) = pointer.rsplit_once('/').unwrap_or(("", pointer));
+    let key = last.replace("~1", "/").replace("~0", "~");
+    let target = doc
+        .pointer_mut(parent)
+        .ok_or_else(|| format!("{parent:?} does not exist in the base request"))?;
+    match target {
+        Value::Object(map) => {
+            map.insert(key, value);
+            Ok(())
+        }
+        Value::Array(items) => {
+            let i: usize = key
+                .parse()
+                .map_err(|_| format!("{key:?} is not an array index"))?;
+            let slot = items
+                .get_mut(i)
+                .ok_or_else(|| format!("index {i} is past the end of {parent:?}"))?;
+            *slot = value;
+            Ok(())
+        }
+        _ => Err(format!("{parent:?} is neither an object nor an array")),
+    }
+}
+
+/// Parse and validate a sweep; `shard` from the command line overrides the request's.
+pub fn prepare(
+    bytes: &[u8],
+    limits: &Limits,
+    shard: Option<Shard>,
+) -> Result<PreparedSweep, InputError> {
+    let req: SweepRequest = crate::model::request::parse_json(bytes)?;
+    let shard = shard.or(req.shard);
+    let mut bad = Vec::new();
+    if let Some(s) = shard {
+        if s.count == 0 || s.index >= s.count {
+            bad.push(Violation::new(
+                "/shard",
+                format!("needs 0 ≤ index < count, got {}/{}", s.index, s.count),
+            ));
+        }
+    }
+    // Fill the base's defaults first so that every defaulted field has a pointer.
+    let base_bytes = serde_json::to_vec(&req.base).unwrap_or_default();
+    let base: RunRequest = crate::model::request::parse_json(&base_bytes).map_err(|e| {
+        InputError::Schema(
+            e.violations()
+                .into_iter()
+                .map(|v| Violation::new(format!("/base{}", v.pointer), v.detail))
+                .collect(),
+        )
+    })?;
+    let base = serde_json::to_value(&base).unwrap_or(req.base);
+    let pointers: Vec<String> = req.vary.keys().cloned().collect();
+    let lists: Vec<Vec<Value>> = req.vary.values().map(expand).collect();
+    for (ptr, list) in pointers.iter().zip(&lists) {
+        let at = format!("/vary/{}", pointer_token(ptr));
+        if list.is_empty() {
+            bad.push(Violation::new(&at, "needs at least one value"));
+        }
+        if let Values::Range(r) = &req.vary[ptr] {
+            if !(r.from.is_finite() && r.to.is_finite()) || r.steps == 0 {
+                bad.push(Violation::new(&at, "from/to must be finite and steps ≥ 1"));
+            }
+        }
+    }
+    let total = lists.iter().map(|l| l.len().max(1)).product::<usize>();
+    if total > limits.max_sweep_cases {
+        bad.push(Violation::new(
+            "/vary",
+            format!(
+                "{total} cases exceed the limit max_sweep_cases = {}",
+                limits.max_sweep_cases
+            ),
+        ));
+    }
+    if !bad.is_empty() {
+        return Err(InputError::Invalid(bad));
+    }
+    let mut cases = Vec::new();
+    for index in 0..total {
+        if let Some(s) = shard {
+            if index % s.count != s.index {
+                continue;
+            }
+        }
+        // Row-major: the last pointer varies fastest.
+        let mut rest = index;
+        let mut choice = vec![0; lists.len()];
+        for (j, l) in lists.iter().enumerate().rev() {
+            choice[j] = rest % l.len();
+            rest /= l.len();
+        }
+        let mut doc = base.clone();
+        let mut values = BTreeMap::new();
+        for (j, ptr) in pointers.iter().enumerate() {
+            let v = lists[j][choice[j]].clone();
+            if let Err(e) = set_pointer(&mut doc, ptr, v.clone()) {
+                return Err(InputError::Invalid(vec![Violation::new(
+                    format!("/vary/{}", pointer_token(ptr)),
+                    e,
+                )]));
+            }
+            values.insert(ptr.clone(), v);
+        }
+        let describe = |violations: Vec<Violation>| {
+            InputError::Invalid(
+                violations
+                    .into_iter()
+                    .map(|v| {
+                        Violation::new(
+                            format!("/base{}", v.pointer),
+                            format!("case {index} ({}): {}", show(&values), v.detail),
+                        )
+                    })
+                    .collect(),
+            )
+        };
+        let bytes = serde_json::to_vec(&doc).unwrap_or_default();
+        let prepared =
+            pipeline::prepare_bytes(&bytes, limits).map_err(|e| describe(e.violations()))?;
+        cases.push((index, values, prepared));
+    }
+    Ok(PreparedSweep {
+        header: SweepHeader {
+            total_cases: total,
+            cases: cases.len(),
+            shard,
+            pointers,
+        },
+        cases,
+    })
+}
+
+fn show(values: &BTreeMap<String, Value>) -> String {
+    values
+        .iter()
+        .map(|(k, v)| format!("{k} = {v}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Run one case to its modes and summary (samples are consumed, not kept).
+fn run_case(
+    index: usize,
+    values: &BTreeMap<String, Value>,
+    prepared: &Prepared,
+    control: &Control,
+) -> SweepEvent {
+    let mut modes = Vec::new();
+    let mut summary = None;
+    let outcome = prepared.run(control, &mut |ev| {
+        match ev {
+            Event::Modes(m) => modes = m.complex.into_iter().map(|c| c.mode).collect(),
+            Event::Summary(s) => summary = Some(*s),
+            _ => {}
+        }
+        ControlFlow::Continue(())
+    });
+    match (outcome, summary) {
+        (Outcome::Completed { .. }, Some(summary)) => SweepEvent::Case(Box::new(CaseEvent {
+            index,
+            values: values.clone(),
+            modes,
+            summary,
+        })),
+        (Outcome::Failed(e), _) => SweepEvent::Error(CaseError {
+            index,
+            detail: e.detail,
+        }),
+        _ => SweepEvent::Error(CaseError {
+            index,
+            detail: "cancelled".into(),
+        }),
+    }
+}
+
+impl PreparedSweep {
+    /// Run the cases on `workers` threads, emitting each case as it finishes, then the
+    /// summary. A `Break` from the sink cancels the remaining cases.
+    pub fn run(
+        &self,
+        workers: usize,
+        control: &Control,
+        sink: &mut dyn FnMut(SweepEvent) -> ControlFlow<()>,
+    ) -> Outcome {
+        if sink(SweepEvent::Sweep(self.header.clone())).is_break() {
+            return Outcome::Cancelled;
+        }
+        let next = AtomicUsize::new(0);
+        let (tx, rx) = mpsc::sync_channel::<SweepEvent>(workers.max(1) * 2);
+        let mut acc = SweepSummary::default();
+        let mut cancelled = false;
+        std::thread::scope(|scope| {
+            for _ in 0..workers.max(1).min(self.cases.len().max(1)) {
+                let tx = tx.clone();
+                let next = &next;
+                scope.spawn(move || loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some((index, values, prepared)) = self.cases.get(i) else {
+                        break;
+                    };
+                    if control.cancel.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    if tx
+                        .send(run_case(*index, values, prepared, control))
+                        .is_err()
+                    {
+                        break;
+                    }
+                });
+            }
+            drop(tx);
+            for ev in rx {
+                accumulate(&mut acc, &ev);
+                if !cancelled && sink(ev).is_break() {
+                    cancelled = true;
+                    control.cancel.store(true, Ordering::Relaxed);
+                }
+            }
+        });
+        if cancelled {
+            return Outcome::Cancelled;
+        }
+        if sink(SweepEvent::SweepSummary(acc)).is_break() {
+            return Outcome::Cancelled;
+        }
+        Outcome::Completed { verdict: None }
+    }
+}
+
+fn accumulate(acc: &mut SweepSummary, ev: &SweepEvent) {
+    match ev {
+        SweepEvent::Case(c) => {
+            acc.cases += 1;
+            let s = &c.summary;
+            for (name, cs) in &s.coordinates {
+                let r = acc.coordinates.entry(name.clone()).or_default();
+                MinMax::add(&mut r.peak, cs.peak);
+                if let Some(p) = cs.period_s {
+                    MinMax::add(&mut r.period_s, p);
+                }
+                MinMax::add(&mut r.damping_time_s, cs.damping_time_s);
+            }
+            if let Some(st) = &s.stability {
+                MinMax::add(&mut acc.stability_margin, st.margin);
+            }
+            if let Some(cc) = &s.crosscheck {
+                MinMax::add(&mut acc.crosscheck_max_rel_diff, cc.max_rel_diff);
+            }
+            if s.verdict.as_ref().is_some_and(|v| !v.passed) {
+                acc.verdict_failed += 1;
+            }
+        }
+        SweepEvent::Error(_) => {
+            acc.cases += 1;
+            acc.failed += 1;
+        }
+        _ => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shard_parses_and_rejects_out_of_range() {
+        assert_eq!("1/4".parse::<Shard>(), Ok(Shard { index: 1, count: 4 }));
+        assert!("4/4".parse::<Shard>().is_err());
+        assert!("x".parse::<Shard>().is_err());
+    }
+
+    #[test]
+    fn set_pointer_adds_a_missing_key_and_replaces_array_items() {
+        let mut doc = serde_json::json!({"a": {"b": [1, 2]}});
+        set_pointer(&mut doc, "/a/c", serde_json::json!(3)).unwrap();
+        set_pointer(&mut doc, "/a/b/1", serde_json::json!(5)).unwrap();
+        assert_eq!(doc, serde_json::json!({"a": {"b": [1, 5], "c": 3}}));
+        assert!(set_pointer(&mut doc, "/x/y", serde_json::json!(0)).is_err());
+        assert!(set_pointer(&mut doc, "/a/b/9", serde_json::json!(0)).is_err());
+    }
+
+    #[test]
+    fn range_includes_both_ends() {
+        let v = expand(&Values::Range(Range {
+            from: 60.0,
+            to: 100.0,
+            steps: 5,
+        }));
+        assert_eq!(
+            v,
+            [60.0, 70.0, 80.0, 90.0, 100.0].map(|x| serde_json::json!(x))
+        );
+    }
+}
