@@ -90,6 +90,31 @@ impl CoordinateAcc {
     }
 }
 
+/// Peak, RMS, period and damping time of one recorded signal (deviation from rest): the
+/// same definitions as a simulated coordinate's, for measured runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SignalIndicators {
+    pub peak: f64,
+    pub peak_time_s: f64,
+    pub rms: f64,
+    pub period_s: Option<f64>,
+    pub damping_time_s: f64,
+}
+
+pub fn signal_indicators(t: &[f64], q: &[f64], threshold: f64) -> SignalIndicators {
+    let mut acc = CoordinateAcc::new();
+    for (&t, &q) in t.iter().zip(q) {
+        acc.push(t, q, threshold);
+    }
+    SignalIndicators {
+        peak: acc.peak,
+        peak_time_s: acc.peak_time,
+        rms: (acc.sum_sq / q.len().max(1) as f64).sqrt(),
+        period_s: acc.period(),
+        damping_time_s: acc.damping_time,
+    }
+}
+
 /// What the excavator adds to the indicators.
 #[derive(Debug, Clone)]
 pub struct MachineIndicators {
