@@ -235,7 +235,17 @@ fn shape_error<E: std::fmt::Display>(
 ) -> InputError {
     let inner = err.inner();
     use serde_json::error::Category;
+    let out_of_range = inner.to_string().starts_with("number out of range");
     match inner.classify() {
+        // Grammatical JSON whose number does not fit an f64: a value error at its field.
+        Category::Syntax if out_of_range => InputError::Schema(vec![Violation::new(
+            path_to_pointer(err.path()),
+            format!(
+                "number out of range (beyond ±1.8e308) at line {}, column {}",
+                inner.line(),
+                inner.column()
+            ),
+        )]),
         Category::Syntax | Category::Eof | Category::Io => InputError::Malformed {
             line: inner.line(),
             column: inner.column(),
