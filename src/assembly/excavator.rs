@@ -1,16 +1,467 @@
-//! Excavator assembly: M, F, K by exact linearization (MODEL.md §2-4), statics (§6).
-//! PLACEHOLDER — to be written (issue 2).
+//! Excavator assembly: M, F, K by exact linearization (MODEL.md §2-4), statics and chamber
+//! pressures (§6).
+//!
+//! One generic kinematics ([`Chain`]) evaluated with dual numbers gives J_ti, ω_i and i_ci
+//! exactly; with hyper-dual numbers it gives the gravity Hessian. Nothing is differenced.
 
-use super::ExcavatorAssembly;
+use super::kinematics::{Chain, G, P};
+use super::{Chamber, Derived, ExcavatorAssembly, GroundSprings, OilProperties, StaticReactions};
 use crate::error::Violation;
-use crate::model::ExcavatorModel;
+use crate::model::excavator::{
+    Attachment, ClearanceReading, Cylinder, ExcavatorModel, Footprint, KineticEnergyForm,
+};
 use crate::system::LinearSystem;
+use nalgebra::DMatrix;
+use num_dual::{Dual64, HyperDual64};
+
+/// The coordinate names, in matrix order (MODEL.md §1).
+pub const COORDINATES: [&str; 6] = ["theta0", "theta1", "theta2", "theta3", "theta4", "theta5"];
+
+/// First-order kinematics at q = 0: every mass point's Jacobian rows and the ω_i.
+pub struct Linearization {
+    /// (m, position at rest, ∂x/∂q, ∂z/∂q) of every mass point ([`Chain::masses`] order).
+    pub points: Vec<(f64, P<f64>, [f64; 6], [f64; 6])>,
+    /// ω_i = ∂φ_i/∂q for L1 … L5.
+    pub omega: [[f64; 6]; 5],
+    /// Cylinder lengths c3, c4, c5 at the pose [m].
+    pub lengths: [f64; 3],
+    /// ∂c_i/∂q for the three cylinders; i_ci is the entry of the joint it drives.
+    pub dc_dq: [[f64; 6]; 3],
+}
+
+/// J_ti, ω_i, c_i and ∂c_i/∂q at q = 0 by forward-mode dual numbers (one pass per q_j).
+pub fn linearize(chain: &Chain) -> Option<Linearization> {
+    let rest = chain.masses(&[0.0; 6])?;
+    let mut points: Vec<_> = rest
+        .iter()
+        .map(|(m, p)| (*m, *p, [0.0; 6], [0.0; 6]))
+        .collect();
+    let mut omega = [[0.0; 6]; 5];
+    let mut lengths = [0.0; 3];
+    let mut dc_dq = [[0.0; 6]; 3];
+    for j in 0..6 {
+        let mut q = [Dual64::from(0.0); 6];
+        q[j] = Dual64::from(0.0).derivative();
+        for (pt, (_, p)) in points.iter_mut().zip(chain.masses(&q)?) {
+            pt.2[j] = p.x.eps;
+            pt.3[j] = p.z.eps;
+        }
+        for (w, phi) in omega.iter_mut().zip(chain.frames(&q).phi) {
+            w[j] = phi.eps;
+        }
+        for i in 0..3 {
+            let c = chain.cylinder_length(i, &q)?;
+            lengths[i] = c.re;
+            dc_dq[i][j] = c.eps;
+        }
+    }
+    Some(Linearization {
+        points,
+        omega,
+        lengths,
+        dc_dq,
+    })
+}
+
+/// K_grav: the Hessian of g Σ m z(q) at q = 0 by hyper-dual numbers (eq. 8 with
+/// 1 − cos θ ≈ θ²/2 is exactly this second-order term).
+pub fn gravity_hessian(chain: &Chain) -> Option<DMatrix<f64>> {
+    let mut h = DMatrix::zeros(6, 6);
+    for j in 0..6 {
+        for k in j..6 {
+            let mut q = [HyperDual64::from(0.0); 6];
+            q[j] = q[j].derivative1();
+            q[k] = q[k].derivative2();
+            let v = chain.gravity_potential(&q)?.eps1eps2;
+            h[(j, k)] = v;
+            h[(k, j)] = v;
+        }
+    }
+    Some(h)
+}
+
+/// Eq. 12, first line: k_c = A1²E/(A1(c − c_p) + V1) + A2²E/(A2(c_k − c) + V2) [N/m].
+pub fn cylinder_stiffness(cyl: &Cylinder, c: f64, e: f64) -> f64 {
+    let (a1, a2) = (cyl.head_area_m2(), cyl.rod_area_m2());
+    a1 * a1 * e / head_volume(cyl, c) + a2 * a2 * e / rod_volume(cyl, c)
+}
+
+/// Oil volume of the head chamber at length c: A1(c − c_p) + V1 [m³].
+pub fn head_volume(cyl: &Cylinder, c: f64) -> f64 {
+    cyl.head_area_m2() * (c - cyl.c_min_m) + cyl.dead_volume_head_m3
+}
+
+/// Oil volume of the rod chamber at length c: A2(c_k − c) + V2 [m³].
+pub fn rod_volume(cyl: &Cylinder, c: f64) -> f64 {
+    cyl.rod_area_m2() * (cyl.c_max_m - c) + cyl.dead_volume_rod_m3
+}
+
+/// Eq. 16: b_c = π η l d² / (D − d)² · [3 + ¾ d/(D − d)] [N·s/m], with d = D − clearance
+/// and the gap term (D − d) read as the model says (diametral: the clearance; radial: half).
+pub fn cylinder_damping(cyl: &Cylinder, eta: f64) -> f64 {
+    let d = cyl.bore_m - cyl.clearance_m;
+    let gap = match cyl.clearance_reading {
+        ClearanceReading::Diametral => cyl.clearance_m,
+        ClearanceReading::Radial => 0.5 * cyl.clearance_m,
+    };
+    std::f64::consts::PI * eta * cyl.piston_length_m * d * d / (gap * gap) * (3.0 + 0.75 * d / gap)
+}
 
 /// Validate and assemble an excavator. `at` is the model's pointer (`/model`).
 pub fn assemble(
     model: &ExcavatorModel,
     at: &str,
 ) -> Result<(LinearSystem, ExcavatorAssembly), Vec<Violation>> {
-    let _ = (model, at);
-    todo!("issue 2")
+    model.validate(at)?;
+    let oil = model.oil.resolve(&format!("{at}/oil"))?;
+    let (e, eta) = (oil.bulk_modulus_pa, oil.viscosity_pa_s);
+    let chain = Chain::new(model);
+    let internal = |what: &str| vec![Violation::new(at, format!("{what} at the pose"))];
+    let lin = linearize(&chain).ok_or_else(|| internal("the kinematics cannot be evaluated"))?;
+    let k_grav = gravity_hessian(&chain)
+        .ok_or_else(|| internal("the gravity Hessian cannot be evaluated"))?;
+    let mut derived = Vec::new();
+    let mut row = |name: &str, value: f64, unit: &str, source: String| {
+        derived.push(Derived {
+            name: name.to_string(),
+            value,
+            unit: unit.to_string(),
+            source,
+        })
+    };
+
+    // M: Σ m J_tᵀJ_t + J_y ω ᵀω (MODEL.md §2, eqs. 6-7) and the slew block M22.
+    let mut m = DMatrix::<f64>::zeros(6, 6);
+    for (mass, _, jx, jz) in &lin.points {
+        for r in 0..6 {
+            for c in 0..6 {
+                m[(r, c)] += mass * (jx[r] * jx[c] + jz[r] * jz[c]);
+            }
+        }
+    }
+    for i in 0..5 {
+        let w = match model.kinetic_energy {
+            KineticEnergyForm::RigidBody => lin.omega[i],
+            KineticEnergyForm::JointRate => {
+                let mut w = [0.0; 6];
+                w[[1, 1, 3, 4, 5][i]] = 1.0;
+                w
+            }
+        };
+        for r in 0..6 {
+            for c in 0..6 {
+                m[(r, c)] += chain.j_y[i] * w[r] * w[c];
+            }
+        }
+    }
+    let axis = chain.slew_axis_x();
+    // Every mass but L1's (index 0) turns with the platform.
+    let m22: f64 = (1..5).map(|i| chain.j_z[i]).sum::<f64>()
+        + lin
+            .points
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != 0)
+            .map(|(_, (mass, p, _, _))| mass * (p.x - axis).powi(2))
+            .sum::<f64>();
+    m[(2, 2)] = m22;
+    let total_mass = chain.total_mass();
+    row(
+        "m_total",
+        total_mass,
+        "kg",
+        "Σ m_i, members and lumped masses".into(),
+    );
+    row(
+        "M22",
+        m22,
+        "kg·m²",
+        "MODEL.md §2: Σ_{i≥2} (J_iz + m_i ρ_i²)".into(),
+    );
+
+    // Ground (eqs. 11, 14).
+    let s = &model.support;
+    let a = s.half_gauge_m();
+    let (k_o, k_src) = match (s.k_o_n_per_m, s.reaction_modulus_n_per_m3, s.soil) {
+        (Some(k), _, _) => (k, "given".to_string()),
+        (None, e_ro, soil) => {
+            let (e_ro, what) = match (e_ro, soil) {
+                (Some(e), _) => (e, "E_ro given".to_string()),
+                (None, Some(soil)) => {
+                    let (lo, hi) = soil.range_n_per_m3();
+                    (
+                        soil.reaction_modulus_n_per_m3(),
+                        format!(
+                            "E_ro mid-range of {soil:?} ({lo:.3e}-{hi:.3e} N/m³, Bowles Table 9-1)"
+                        ),
+                    )
+                }
+                (None, None) => (0.0, String::new()),
+            };
+            let tracks = match s.footprint {
+                Footprint::PerTrack => 1.0,
+                Footprint::BothTracks => 2.0,
+            };
+            let a1 = tracks * s.bearing_length_m.unwrap_or(0.0) * s.shoe_width_m;
+            row("E_ro", e_ro, "N/m³", what);
+            row(
+                "A_1",
+                a1,
+                "m²",
+                format!("{:?}: bearing length × shoe width × {tracks}", s.footprint),
+            );
+            (e_ro * a1, "eq. 11: E_ro · A_1".to_string())
+        }
+    };
+    let (b_o, b_src) = match (s.b_o_ns_per_m, s.damping_modulus_s) {
+        (Some(b), _) => (b, "given".to_string()),
+        (None, e_po) => (
+            2.0 * k_o * e_po.unwrap_or(0.0),
+            "eq. 14: 2 · k_o · E_po".to_string(),
+        ),
+    };
+    row("k_o", k_o, "N/m", k_src);
+    row("b_o", b_o, "N·s/m", b_src);
+    row("a", a, "m", "track gauge / 2".into());
+    let mut k = DMatrix::<f64>::zeros(6, 6);
+    let mut f = DMatrix::<f64>::zeros(6, 6);
+    k[(0, 0)] = 2.0 * k_o;
+    k[(1, 1)] = 2.0 * k_o * a * a;
+    f[(0, 0)] = 2.0 * b_o;
+    f[(1, 1)] = 2.0 * b_o * a * a;
+
+    // Oil.
+    row(
+        "E_u",
+        e,
+        "Pa",
+        oil.source.split("; ").next().unwrap_or("").to_string(),
+    );
+    row(
+        "eta",
+        eta,
+        "Pa·s",
+        oil.source.split("; ").nth(1).unwrap_or("").to_string(),
+    );
+    if let Some(rho) = oil.density_kg_m3 {
+        row("rho", rho, "kg/m³", "875 [1 − 6.5e-4 (T − 15 °C)]".into());
+    }
+
+    // Slew motor (eq. 12, second line; eq. 15).
+    let sl = &model.slew;
+    let d21 = match (
+        sl.displacement_m3_per_rad,
+        sl.motor_displacement_m3_per_rad,
+        sl.gear_ratio,
+    ) {
+        (Some(d), _, _) => d,
+        (None, Some(d), Some(g)) => d * g,
+        _ => 0.0,
+    };
+    let k2 = 2.0 * d21 * d21 * e / sl.duct_volume_m3;
+    let b2 = match (sl.damping_nms_per_rad, sl.damping_ratio) {
+        (Some(b), _) => b,
+        (None, z) => 2.0 * z.unwrap_or(0.0) * (k2 * m22).sqrt(),
+    };
+    row(
+        "d_21",
+        d21,
+        "m³/rad",
+        "slew displacement at the platform (motor × gear ratio)".into(),
+    );
+    row("k_2", k2, "N·m/rad", "eqs. 10, 12: 2 d21² E_u / V21".into());
+    row("b_2", b2, "N·m·s/rad", "given, or 2ζ√(k_2 M22)".into());
+    k[(2, 2)] += k2;
+    f[(2, 2)] += b2;
+
+    // Cylinders (eqs. 10, 12, 15, 16) and their chambers.
+    let grad_v: Vec<f64> = (0..6)
+        .map(|j| {
+            G * lin
+                .points
+                .iter()
+                .map(|(mass, _, _, jz)| mass * jz[j])
+                .sum::<f64>()
+        })
+        .collect();
+    let mut chambers = Vec::new();
+    let mut notes = Vec::new();
+    for (i, (key, cyl)) in model.cylinders.iter().into_iter().enumerate() {
+        let joint = i + 3;
+        let n = cyl.count as f64;
+        let c = lin.lengths[i];
+        let ic = lin.dc_dq[i][joint];
+        let kc = cylinder_stiffness(cyl, c, e);
+        let bc = cylinder_damping(cyl, eta);
+        let geom = match cyl.attachment {
+            Attachment::Pins { .. } => "pins",
+            Attachment::FourBar(_) => "four-bar linkage",
+            Attachment::MomentArm { .. } => "given moment arm",
+        };
+        row(
+            &format!("c{joint}"),
+            c,
+            "m",
+            format!("{key} cylinder length at the pose ({geom})"),
+        );
+        row(
+            &format!("i_c{joint}"),
+            ic,
+            "m/rad",
+            format!("∂c{joint}/∂θ{joint}, exact (dual numbers, {geom})"),
+        );
+        row(
+            &format!("k_c{joint}"),
+            kc,
+            "N/m",
+            "eq. 12: A1²E/(A1(c−c_p)+V1) + A2²E/(A2(c_k−c)+V2)".into(),
+        );
+        row(
+            &format!("b_c{joint}"),
+            bc,
+            "N·s/m",
+            format!("eq. 16, {:?} reading of D − d", cyl.clearance_reading),
+        );
+        row(
+            &format!("k_{joint}"),
+            ic * ic * n * kc,
+            "N·m/rad",
+            format!("eq. 10: i_c² · n_c · k_c, n_c = {n}"),
+        );
+        row(
+            &format!("b_{joint}"),
+            ic * ic * n * bc,
+            "N·m·s/rad",
+            format!("eq. 15: i_c² · n_c · b_c, n_c = {n}"),
+        );
+        k[(joint, joint)] += ic * ic * n * kc;
+        f[(joint, joint)] += ic * ic * n * bc;
+
+        // Static holding force: F·i_c = ∂E_p,g/∂θ (virtual work), F > 0 pushes (head side).
+        let (a1, a2) = (cyl.head_area_m2(), cyl.rod_area_m2());
+        let force = grad_v[joint] / ic / n;
+        let (p_head, p_rod) = if force >= 0.0 {
+            (force / a1, 0.0)
+        } else {
+            (0.0, -force / a2)
+        };
+        let (v1, v2) = (head_volume(cyl, c), rod_volume(cyl, c));
+        chambers.push(Chamber {
+            name: format!("{key} head"),
+            coordinate: joint,
+            static_pressure_pa: p_head,
+            dp_per_rad: -e * a1 * ic / v1,
+        });
+        chambers.push(Chamber {
+            name: format!("{key} rod"),
+            coordinate: joint,
+            static_pressure_pa: p_rod,
+            dp_per_rad: e * a2 * ic / v2,
+        });
+        row(
+            &format!("p_{joint}1"),
+            p_head,
+            "Pa",
+            "static head pressure: (∂E_p,g/∂θ)/(i_c n_c A1) when pushing".into(),
+        );
+        row(
+            &format!("p_{joint}2"),
+            p_rod,
+            "Pa",
+            "static rod pressure: −(∂E_p,g/∂θ)/(i_c n_c A2) when pulling".into(),
+        );
+        let frac = (c - cyl.c_min_m) / (cyl.c_max_m - cyl.c_min_m);
+        if !(0.05..=0.95).contains(&frac) {
+            notes.push(format!(
+                "the {key} cylinder is at {:.0} % of its stroke at the pose: its stiffness (eq. 12) is dominated by one chamber's dead volume",
+                100.0 * frac
+            ));
+        }
+    }
+    k += &k_grav;
+    for j in 0..6 {
+        row(
+            &format!("K_grav_{j}{j}"),
+            k_grav[(j, j)],
+            if j == 0 { "N/m" } else { "N·m/rad" },
+            "Hessian of g Σ m z(q) at q = 0 (eq. 8), exact (hyper-dual)".into(),
+        );
+    }
+
+    // Statics (MODEL.md §6).
+    let weight = G * total_mass;
+    let moment: f64 = lin
+        .points
+        .iter()
+        .map(|(mass, p, _, _)| G * mass * p.x)
+        .sum();
+    let xt = s.tipping_line_m();
+    let (mut stab, mut over) = (0.0, 0.0);
+    for (mass, p, _, _) in &lin.points {
+        let arm = G * mass * (xt - p.x);
+        if arm >= 0.0 {
+            stab += arm;
+        } else {
+            over -= arm;
+        }
+    }
+    let statics = StaticReactions {
+        weight_n: weight,
+        near_track_n: weight / 2.0 + moment / (2.0 * a),
+        far_track_n: weight / 2.0 - moment / (2.0 * a),
+        tipping_line_x_m: xt,
+        stabilizing_moment_nm: stab,
+        overturning_moment_nm: over,
+        stability_ratio: if over > 0.0 {
+            stab / over
+        } else {
+            f64::INFINITY
+        },
+    };
+    if statics.far_track_n < 0.0 {
+        notes.push(format!(
+            "the far track carries {:.0} N at rest: the machine tips over statically",
+            statics.far_track_n
+        ));
+    }
+    let k_min = k.clone().symmetric_eigenvalues().min();
+    if k_min < 0.0 {
+        notes.push(format!(
+            "K is indefinite (smallest eigenvalue {k_min:.4e}): the pose is statically unstable, gravity's negative stiffness outweighs the springs"
+        ));
+    }
+    let decoupled = (0..6).all(|j| {
+        j == 2
+            || [&m, &f, &k]
+                .iter()
+                .all(|x| x[(2, j)] == 0.0 && x[(j, 2)] == 0.0)
+    });
+    if decoupled {
+        notes.push("theta2 (slew) is decoupled from the in-plane coordinates: M, F, K are block-diagonal {theta2} ⊕ the rest (MODEL.md §2)".into());
+    }
+    let system = LinearSystem {
+        coordinates: COORDINATES.iter().map(|s| s.to_string()).collect(),
+        m,
+        f,
+        k,
+    };
+    let assembly = ExcavatorAssembly {
+        total_mass_kg: total_mass,
+        derived,
+        statics,
+        ground: GroundSprings {
+            k_o_n_per_m: k_o,
+            b_o_ns_per_m: b_o,
+            half_gauge_m: a,
+        },
+        chambers,
+        oil: OilProperties {
+            bulk_modulus_pa: e,
+            viscosity_pa_s: eta,
+            temperature_c: oil.temperature_c,
+            source: oil.source,
+        },
+        notes,
+    };
+    Ok((system, assembly))
 }
