@@ -1,8 +1,13 @@
 //! Stage 3: modes of the linear system (MODEL.md §7).
 //!
-//! Undamped normal modes from K φ = ω² M φ (Cholesky reduction + symmetric eigen), and
-//! complex modes of the state matrix A = [[0, I], [-M⁻¹K, -M⁻¹F]] (faer's general eigen).
-//! PLACEHOLDER — to be written (issue 3).
+//! - [`normal_modes`]: undamped normal modes from K φ = ω² M φ. The symmetric-definite
+//!   pencil is reduced by Cholesky (M = L Lᵀ) to the standard symmetric problem
+//!   L⁻¹ K L⁻ᵀ w = ω² w and solved by nalgebra's `symmetric_eigen`; φ = L⁻ᵀ w is then
+//!   mass-normalized by construction. (faer's QZ `generalized_eigen` is avoided on purpose:
+//!   see NUMERICS-NOTES.md.)
+//! - [`complex_modes`]: eigenvalues and eigenvectors of the first-order state matrix
+//!   A = [[0, I], [-M⁻¹K, -M⁻¹F]] by faer's real non-symmetric `Mat::eigen`. M⁻¹ is never
+//!   formed: M⁻¹K and M⁻¹F come from Cholesky solves.
 
 use crate::system::LinearSystem;
 use nalgebra::{DMatrix, DVector};
@@ -44,7 +49,8 @@ pub struct NormalModes {
     pub shapes: DMatrix<f64>,
     /// ΦᵀFΦ.
     pub modal_damping: DMatrix<f64>,
-    /// ‖offdiag(ΦᵀFΦ)‖_F / ‖diag(ΦᵀFΦ)‖_F: 0 for proportional damping.
+    /// ‖offdiag(ΦᵀFΦ)‖_F / ‖diag(ΦᵀFΦ)‖_F: 0 for proportional damping. 0 as well when F = 0;
+    /// +∞ when the diagonal vanishes but the off-diagonal part does not.
     pub nonproportionality: f64,
     /// True when K has a negative eigenvalue relative to M (statically unstable).
     pub k_indefinite: bool,
@@ -82,6 +88,9 @@ pub struct ComplexMode {
     /// Coordinate with the largest displacement part of the eigenvector.
     pub dominant_coordinate: usize,
     /// Mode complexity in [0, 1]: 0 for a real (classical) shape, 1 for a travelling wave.
+    /// Computed on the displacement part v of the eigenvector as 1 − |Σ vᵢ²| / Σ |vᵢ|²:
+    /// invariant to the arbitrary complex scaling of v, 0 exactly when all entries share
+    /// one phase (up to sign), 1 when v = a + i b with a ⟂ b and |a| = |b|.
     pub complexity: f64,
     pub kind: ModeKind,
 }
@@ -91,22 +100,272 @@ pub struct ComplexMode {
 pub struct ComplexModes {
     /// One entry per pair or real eigenvalue, ascending frequency.
     pub modes: Vec<ComplexMode>,
-    /// All 2n eigenvalues.
+    /// All 2n eigenvalues, ascending |λ| (a conjugate pair adjacent, Im λ > 0 first).
     pub eigenvalues: DVector<Complex64>,
-    /// Eigenvectors as columns, 2n × 2n.
+    /// Eigenvectors as columns, 2n × 2n, each scaled to unit 2-norm (so that the condition
+    /// number below measures the basis, not the arbitrary column scaling).
     pub vectors: DMatrix<Complex64>,
-    /// 2-norm condition number estimate of the eigenvector matrix.
+    /// 2-norm condition number estimate of the eigenvector matrix: σ_max / σ_min from an
+    /// SVD (+∞ when σ_min = 0, i.e. a defective matrix with a rank-deficient basis).
     pub condition_number: f64,
 }
 
+/// Relative size below which |ω²| counts as zero, against the largest |ω²|: the symmetric
+/// eigen-solver's absolute error is a few ε·‖L⁻¹KL⁻ᵀ‖, so smaller values are noise.
+const OMEGA2_ZERO_REL: f64 = 1e-12;
+
 /// Undamped normal modes: K φ = ω² M φ by Cholesky reduction.
 pub fn normal_modes(sys: &LinearSystem) -> Result<NormalModes, AnalysisError> {
-    let _ = sys;
-    todo!("issue 3")
+    let n = sys.dofs();
+    check_shapes(sys)?;
+    let chol =
+        nalgebra::Cholesky::new(sys.m.clone()).ok_or(AnalysisError::MassNotPositiveDefinite)?;
+    let l = chol.l();
+    // B = L⁻¹ K L⁻ᵀ = L⁻¹ (L⁻¹ Kᵀ)ᵀ, symmetrized against rounding.
+    let x = solve_lower(&l, &sys.k.transpose())?;
+    let b = solve_lower(&l, &x.transpose())?;
+    let b = (&b + b.transpose()) * 0.5;
+    let eig = b.symmetric_eigen();
+
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
+    let w = DMatrix::from_fn(n, n, |i, j| eig.eigenvectors[(i, order[j])]);
+    // Φ = L⁻ᵀ W: ΦᵀMΦ = Wᵀ L⁻¹ L Lᵀ L⁻ᵀ W = I, mass-normalized without rescaling.
+    let mut phi = l
+        .transpose()
+        .solve_upper_triangular(&w)
+        .ok_or_else(|| AnalysisError::Eigen("singular Cholesky factor".into()))?;
+    // Deterministic sign: the largest entry of every shape is positive.
+    for j in 0..n {
+        let dom = argmax_abs(phi.column(j).iter().copied());
+        if phi[(dom, j)] < 0.0 {
+            phi.column_mut(j).neg_mut();
+        }
+    }
+
+    let omega2: Vec<f64> = order.iter().map(|&i| eig.eigenvalues[i]).collect();
+    let scale = omega2.iter().fold(0.0_f64, |a, &v| a.max(v.abs()));
+    let zero_tol = OMEGA2_ZERO_REL * scale;
+    let modal_damping = phi.transpose() * &sys.f * &phi;
+
+    let modes = (0..n)
+        .map(|j| {
+            let w2 = omega2[j];
+            let omega = if w2 > zero_tol { w2.sqrt() } else { 0.0 };
+            let shape: Vec<f64> = phi.column(j).iter().copied().collect();
+            NormalMode {
+                omega_squared: w2,
+                omega_rad_s: omega,
+                frequency_hz: omega / (2.0 * std::f64::consts::PI),
+                period_s: (omega > 0.0).then(|| 2.0 * std::f64::consts::PI / omega),
+                damping_ratio: (omega > 0.0).then(|| modal_damping[(j, j)] / (2.0 * omega)),
+                dominant_coordinate: argmax_abs(shape.iter().copied()),
+                shape,
+            }
+        })
+        .collect();
+
+    let (mut diag2, mut off2) = (0.0, 0.0);
+    for i in 0..n {
+        for j in 0..n {
+            let v2 = modal_damping[(i, j)].powi(2);
+            if i == j {
+                diag2 += v2;
+            } else {
+                off2 += v2;
+            }
+        }
+    }
+    let nonproportionality = if off2 == 0.0 {
+        0.0
+    } else if diag2 == 0.0 {
+        f64::INFINITY
+    } else {
+        (off2 / diag2).sqrt()
+    };
+
+    Ok(NormalModes {
+        modes,
+        shapes: phi,
+        modal_damping,
+        nonproportionality,
+        k_indefinite: omega2.iter().any(|&v| v < -zero_tol),
+    })
+}
+
+/// The first-order state matrix A = [[0, I], [-M⁻¹K, -M⁻¹F]] (2n × 2n), with M⁻¹K and M⁻¹F
+/// obtained by Cholesky solves. Shared by the complex modes and the exact solution.
+pub fn state_matrix(sys: &LinearSystem) -> Result<DMatrix<f64>, AnalysisError> {
+    let n = sys.dofs();
+    check_shapes(sys)?;
+    let chol =
+        nalgebra::Cholesky::new(sys.m.clone()).ok_or(AnalysisError::MassNotPositiveDefinite)?;
+    let mk = chol.solve(&sys.k);
+    let mf = chol.solve(&sys.f);
+    let mut a = DMatrix::zeros(2 * n, 2 * n);
+    for i in 0..n {
+        a[(i, n + i)] = 1.0;
+        for j in 0..n {
+            a[(n + i, j)] = -mk[(i, j)];
+            a[(n + i, n + j)] = -mf[(i, j)];
+        }
+    }
+    if a.iter().any(|v| !v.is_finite()) {
+        return Err(AnalysisError::Eigen(
+            "the state matrix is not finite".into(),
+        ));
+    }
+    Ok(a)
 }
 
 /// Complex modes of the first-order state matrix.
+///
+/// Classification tolerances (documented because they decide what a user is told):
+/// - `noise` = 1000 ε ‖A‖_F, the absolute eigenvalue error of a backward-stable solver on
+///   a well-conditioned eigenvalue. |λ| ≤ noise is neutral; Re λ > noise is unstable, so an
+///   undamped oscillator (Re λ = ±1e-16) is reported as underdamped with ζ = 0, not unstable.
+/// - |Im λ| ≤ 1e-6 |λ| + noise counts as real. A defective (critically damped) double
+///   eigenvalue splits into λ ± O(√ε |λ|) under rounding; such a split pair is reported as
+///   two real eigenvalues, not as an oscillation with a 10⁸-second period.
 pub fn complex_modes(sys: &LinearSystem) -> Result<ComplexModes, AnalysisError> {
-    let _ = sys;
-    todo!("issue 3")
+    let n = sys.dofs();
+    let a = state_matrix(sys)?;
+    let nn = 2 * n;
+    let fa = faer::Mat::<f64>::from_fn(nn, nn, |i, j| a[(i, j)]);
+    let eig = fa
+        .eigen()
+        .map_err(|e| AnalysisError::Eigen(format!("{e:?}")))?;
+    let u = eig.U();
+    let s = eig.S().column_vector();
+
+    let raw_vals: Vec<Complex64> = (0..nn).map(|j| s[j]).collect();
+    if raw_vals
+        .iter()
+        .any(|v| !v.re.is_finite() || !v.im.is_finite())
+    {
+        return Err(AnalysisError::Eigen("non-finite eigenvalue".into()));
+    }
+    let mut order: Vec<usize> = (0..nn).collect();
+    order.sort_by(|&i, &j| {
+        let (li, lj) = (raw_vals[i], raw_vals[j]);
+        li.norm()
+            .total_cmp(&lj.norm())
+            .then(lj.im.total_cmp(&li.im))
+    });
+    let eigenvalues = DVector::from_iterator(nn, order.iter().map(|&j| raw_vals[j]));
+    let mut vectors = DMatrix::from_fn(nn, nn, |i, j| u[(i, order[j])]);
+    for mut col in vectors.column_iter_mut() {
+        let norm = col.iter().map(|c| c.norm_sqr()).sum::<f64>().sqrt();
+        if norm > 0.0 {
+            col.iter_mut().for_each(|c| *c /= norm);
+        }
+    }
+
+    let sv = vectors.clone().singular_values();
+    let (smax, smin) = sv.iter().fold((0.0_f64, f64::INFINITY), |(hi, lo), &v| {
+        (hi.max(v), lo.min(v))
+    });
+    let condition_number = if smin > 0.0 {
+        smax / smin
+    } else {
+        f64::INFINITY
+    };
+
+    let noise = 1000.0 * f64::EPSILON * a.norm();
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let mut modes = Vec::new();
+    for j in 0..nn {
+        let lam = eigenvalues[j];
+        let mag = lam.norm();
+        let is_real = lam.im.abs() <= 1e-6 * mag + noise;
+        if !is_real && lam.im < 0.0 {
+            continue; // the conjugate of a pair already (or later) reported with Im > 0
+        }
+        let v = vectors.column(j);
+        let disp: Vec<Complex64> = v.iter().take(n).copied().collect();
+        let kind = if mag <= noise {
+            ModeKind::Neutral
+        } else if lam.re > noise {
+            ModeKind::Unstable
+        } else if is_real {
+            ModeKind::Overdamped
+        } else {
+            ModeKind::Underdamped
+        };
+        let damping_ratio = if mag > noise {
+            (-lam.re / mag).clamp(-1.0, 1.0)
+        } else {
+            0.0
+        };
+        modes.push(ComplexMode {
+            re: lam.re,
+            im: if is_real { 0.0 } else { lam.im },
+            frequency_hz: mag / two_pi,
+            damped_frequency_hz: if is_real { 0.0 } else { lam.im.abs() / two_pi },
+            damping_ratio: if kind == ModeKind::Underdamped {
+                damping_ratio.max(0.0)
+            } else {
+                damping_ratio
+            },
+            time_constant_s: (lam.re < 0.0).then(|| -1.0 / lam.re),
+            period_s: (!is_real).then(|| two_pi / lam.im.abs()),
+            dominant_coordinate: argmax_abs(disp.iter().map(|c| c.norm())),
+            complexity: complexity(&disp),
+            kind,
+        });
+    }
+    modes.sort_by(|x, y| x.frequency_hz.total_cmp(&y.frequency_hz));
+
+    Ok(ComplexModes {
+        modes,
+        eigenvalues,
+        vectors,
+        condition_number,
+    })
+}
+
+/// 1 − |Σ vᵢ²| / Σ |vᵢ|², clamped to [0, 1] against rounding; 0 for a zero vector.
+fn complexity(v: &[Complex64]) -> f64 {
+    let sum_sq: Complex64 = v.iter().map(|c| c * c).sum();
+    let sum_abs2: f64 = v.iter().map(|c| c.norm_sqr()).sum();
+    if sum_abs2 == 0.0 {
+        0.0
+    } else {
+        (1.0 - sum_sq.norm() / sum_abs2).clamp(0.0, 1.0)
+    }
+}
+
+fn argmax_abs(values: impl Iterator<Item = f64>) -> usize {
+    let mut best = (0, f64::NEG_INFINITY);
+    for (i, v) in values.enumerate() {
+        if v.abs() > best.1 {
+            best = (i, v.abs());
+        }
+    }
+    best.0
+}
+
+fn solve_lower(l: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>, AnalysisError> {
+    l.solve_lower_triangular(b)
+        .ok_or(AnalysisError::MassNotPositiveDefinite)
+}
+
+fn check_shapes(sys: &LinearSystem) -> Result<(), AnalysisError> {
+    let n = sys.dofs();
+    for (name, m) in [("M", &sys.m), ("F", &sys.f), ("K", &sys.k)] {
+        if m.nrows() != n || m.ncols() != n {
+            return Err(AnalysisError::Eigen(format!(
+                "{name} is {}×{}, expected {n}×{n}",
+                m.nrows(),
+                m.ncols()
+            )));
+        }
+        if m.iter().any(|v| !v.is_finite()) {
+            return Err(AnalysisError::Eigen(format!("{name} is not finite")));
+        }
+    }
+    if n == 0 {
+        return Err(AnalysisError::Eigen("the system has no coordinates".into()));
+    }
+    Ok(())
 }

@@ -1,21 +1,113 @@
-//! The paper's classical modal superposition (eq. 18): q = V u, modal equations decoupled
-//! by dropping the off-diagonal part of ΦᵀFΦ. Exact only for proportional damping.
-//! PLACEHOLDER — issue 3.
+//! The paper's classical modal superposition (eq. 18): q = Φ u, modal equations decoupled
+//! by dropping the off-diagonal part of ΦᵀFΦ. Exact only for proportional damping; it is
+//! reported as the paper's method, with its error against the exact solution.
 
 use crate::analysis::NormalModes;
 use crate::system::LinearSystem;
+use nalgebra::DMatrix;
 
-pub struct ClassicalModal {}
+/// One decoupled modal equation ü + c u̇ + k u = 0 (c = 2ζω = (ΦᵀFΦ)_jj, k = ω²), solved
+/// in closed form as u(t) = e^{αt} [u0 C(t) + (u̇0 − α u0) S(t)] with α = −c/2 and
+/// - under-damped (β² = k − c²/4 > 0): C = cos βt, S = sin βt / β;
+/// - critically damped (β = 0): C = 1, S = t;
+/// - over-damped or ω² < 0 (β² < 0, β := √(c²/4 − k)): C = cosh βt, S = sinh βt / β.
+///
+/// This form is continuous through critical damping (no 1/(r1 − r2) cancellation) and also
+/// covers ω² ≤ 0 (rigid-body drift, statically unstable growth).
+#[derive(Debug, Clone)]
+struct ModalOscillator {
+    alpha: f64,
+    /// β² (signed as above: > 0 oscillatory, < 0 hyperbolic).
+    beta_sq: f64,
+    u0: f64,
+    /// u̇0 − α u0.
+    w0: f64,
+}
+
+impl ModalOscillator {
+    fn displacement(&self, t: f64) -> f64 {
+        let (c, s) = if self.beta_sq > 0.0 {
+            let b = self.beta_sq.sqrt();
+            let e = (self.alpha * t).exp();
+            (e * (b * t).cos(), e * (b * t).sin() / b)
+        } else if self.beta_sq < 0.0 {
+            let b = (-self.beta_sq).sqrt();
+            let bt = (b * t).abs();
+            if bt < 1.0 {
+                // sinh and cosh directly: no overflow here, and no cancellation.
+                let e = (self.alpha * t).exp();
+                (e * (b * t).cosh(), e * (b * t).sinh() / b)
+            } else {
+                // e^{αt} cosh βt from the two exponentials, which keeps e^{(α−β)t} → 0
+                // finite where cosh βt alone would overflow; |βt| ≥ 1 bounds the cancellation.
+                let ep = ((self.alpha + b) * t).exp();
+                let em = ((self.alpha - b) * t).exp();
+                (0.5 * (ep + em), 0.5 * (ep - em) / b)
+            }
+        } else {
+            ((self.alpha * t).exp(), (self.alpha * t).exp() * t)
+        };
+        self.u0 * c + self.w0 * s
+    }
+}
+
+/// Classical modal superposition from the undamped normal modes.
+pub struct ClassicalModal {
+    shapes: DMatrix<f64>,
+    oscillators: Vec<ModalOscillator>,
+}
 
 impl ClassicalModal {
+    /// Modal initial conditions u(0) = ΦᵀM q(0), u̇(0) = ΦᵀM q̇(0) (ΦᵀMΦ = I). `y0` is
+    /// [q(0), q̇(0)]; entries beyond its length count as zero, so a short slice cannot panic.
     pub fn new(sys: &LinearSystem, modes: &NormalModes, y0: &[f64]) -> ClassicalModal {
-        let _ = (sys, modes, y0);
-        todo!("issue 3")
+        let n = sys.dofs();
+        let get = |i: usize| y0.get(i).copied().unwrap_or(0.0);
+        let q0 = nalgebra::DVector::from_fn(n, |i, _| get(i));
+        let v0 = nalgebra::DVector::from_fn(n, |i, _| get(n + i));
+        let phi_t_m = modes.shapes.transpose() * &sys.m;
+        let u0 = &phi_t_m * q0;
+        let ud0 = &phi_t_m * v0;
+        let nm = modes.shapes.ncols();
+        let oscillators = (0..nm)
+            .map(|j| {
+                let c = modes.modal_damping[(j, j)];
+                let k = modes.modes.get(j).map_or(0.0, |m| m.omega_squared);
+                let alpha = -0.5 * c;
+                let beta_sq = k - 0.25 * c * c;
+                // β² within rounding of zero is critical damping: the oscillatory and
+                // hyperbolic forms both tend to the critical one there.
+                let beta_sq = if beta_sq.abs() <= 1e-14 * (k.abs() + 0.25 * c * c) {
+                    0.0
+                } else {
+                    beta_sq
+                };
+                ModalOscillator {
+                    alpha,
+                    beta_sq,
+                    u0: u0[j],
+                    w0: ud0[j] - alpha * u0[j],
+                }
+            })
+            .collect();
+        ClassicalModal {
+            shapes: modes.shapes.clone(),
+            oscillators,
+        }
     }
 
-    /// The displacements q(t) (n entries) into `out`.
+    /// The displacements q(t) = Φ u(t) (n entries) into `out`.
+    ///
+    /// # Panics
+    /// When `out` does not have n entries (a programming error, not user input).
     pub fn displacement_at(&self, t: f64, out: &mut [f64]) {
-        let _ = (t, out);
-        todo!("issue 3")
+        assert_eq!(out.len(), self.shapes.nrows(), "displacement length");
+        out.iter_mut().for_each(|v| *v = 0.0);
+        for (j, osc) in self.oscillators.iter().enumerate() {
+            let u = osc.displacement(t);
+            for (o, phi) in out.iter_mut().zip(self.shapes.column(j).iter()) {
+                *o += phi * u;
+            }
+        }
     }
 }

@@ -1,7 +1,20 @@
-//! Direct implicit integration at the requested output times. PLACEHOLDER — issue 3.
+//! Direct integration of M q̈ + F q̇ + K q = 0 at the requested output times: the
+//! cross-check of the exact modal solution (MODEL.md §7).
+//!
+//! The problem ("a linear second-order system") and the methods are kept apart:
+//! - [`first_order`]: the mass-matrix first-order form y = [q, q̇],
+//!   blkdiag(I, M) ẏ = [q̇, −K q − F q̇], as closures over the non-zeros of K, F, M;
+//! - [`adaptive`]: diffsol's BDF, TR-BDF2 and ESDIRK34 on that form, streaming samples;
+//! - [`generalized_alpha`]: Chung-Hulbert generalized-α on the second-order form, fixed step.
+//!
+//! Adding a backend (e.g. the sparse faer path) touches [`adaptive`] only.
+
+mod adaptive;
+mod first_order;
+mod generalized_alpha;
 
 use super::SolveError;
-use crate::model::{DirectSettings, Sampling};
+use crate::model::{DirectMethod, DirectSettings, Sampling};
 use crate::system::LinearSystem;
 use schemars::JsonSchema;
 use serde::Serialize;
@@ -32,6 +45,11 @@ pub struct DirectStats {
 /// Integrate from y0 = [q(0), q̇(0)] and call `on_sample(k, t_k, y_k)` for every sample
 /// of `sampling` in order, as soon as the integrator has passed it. `on_sample` returning
 /// `Break` stops the integration with `SolveError::Stopped`.
+///
+/// Sample 0 is y0 itself, handed over before the first step. `max_steps` bounds the number
+/// of accepted steps (diffsol's default of 5000 is too few for 10 s at rtol 1e-8); reaching
+/// it is `SolveError::StepLimit`. `DirectMethod::None` is a setup error: the pipeline does not
+/// integrate at all then.
 pub fn integrate(
     sys: &LinearSystem,
     y0: &[f64],
@@ -40,6 +58,80 @@ pub fn integrate(
     max_steps: usize,
     on_sample: &mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
 ) -> Result<DirectStats, SolveError> {
-    let _ = (sys, y0, settings, sampling, max_steps, on_sample);
-    todo!("issue 3")
+    check_inputs(sys, y0, sampling)?;
+    match settings.method {
+        DirectMethod::Bdf | DirectMethod::TrBdf2 | DirectMethod::Esdirk34 => {
+            adaptive::integrate(sys, y0, settings, sampling, max_steps, on_sample)
+        }
+        DirectMethod::GeneralizedAlpha => {
+            generalized_alpha::integrate(sys, y0, settings, sampling, max_steps, on_sample)
+        }
+        DirectMethod::None => Err(SolveError::Setup(
+            "direct method `none` has nothing to integrate".into(),
+        )),
+    }
+}
+
+fn check_inputs(sys: &LinearSystem, y0: &[f64], sampling: &Sampling) -> Result<(), SolveError> {
+    let n = sys.dofs();
+    if n == 0 {
+        return Err(SolveError::Setup("the system has no coordinates".into()));
+    }
+    for (name, m) in [("M", &sys.m), ("F", &sys.f), ("K", &sys.k)] {
+        if m.nrows() != n || m.ncols() != n {
+            return Err(SolveError::Setup(format!(
+                "{name} is {}×{}, expected {n}×{n}",
+                m.nrows(),
+                m.ncols()
+            )));
+        }
+        if m.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::Setup(format!("{name} is not finite")));
+        }
+    }
+    if y0.len() != 2 * n {
+        return Err(SolveError::Setup(format!(
+            "the initial state has {} entries, expected {}",
+            y0.len(),
+            2 * n
+        )));
+    }
+    if y0.iter().any(|v| !v.is_finite()) {
+        return Err(SolveError::Setup("the initial state is not finite".into()));
+    }
+    if !(sampling.interval_s.is_finite() && sampling.interval_s > 0.0)
+        || !(sampling.t_end_s.is_finite() && sampling.t_end_s >= 0.0)
+    {
+        return Err(SolveError::Setup(format!(
+            "sampling needs a positive interval and a non-negative end, got interval {} s, end {} s",
+            sampling.interval_s, sampling.t_end_s
+        )));
+    }
+    Ok(())
+}
+
+/// Hands samples to the caller in order and turns `Break` into `SolveError::Stopped`.
+struct SampleSink<'s> {
+    on_sample: &'s mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+    /// Index of the next sample to emit.
+    next: usize,
+    count: usize,
+}
+
+impl SampleSink<'_> {
+    fn emit(&mut self, t: f64, y: &[f64]) -> Result<(), SolveError> {
+        if y.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::NonFinite { t });
+        }
+        let k = self.next;
+        self.next += 1;
+        match (self.on_sample)(k, t, y) {
+            ControlFlow::Continue(()) => Ok(()),
+            ControlFlow::Break(()) => Err(SolveError::Stopped),
+        }
+    }
+
+    fn done(&self) -> bool {
+        self.next >= self.count
+    }
 }

@@ -1,9 +1,12 @@
-//! Exact solution y(t) = Σ c_j v_j e^{λ_j t}, or e^{A t} y0 when the basis is ill-conditioned.
-//! PLACEHOLDER — issue 3.
+//! Exact solution y(t) = Σ c_j v_j e^{λ_j t}, or e^{A t} y0 when the basis is ill-conditioned
+//! (MODEL.md §7, "exact modal solution"). This is the reference the direct methods are
+//! checked against, so both evaluations are exact up to rounding: no time stepping error.
 
 use super::SolveError;
-use crate::analysis::ComplexModes;
+use crate::analysis::{self, ComplexModes};
 use crate::system::LinearSystem;
+use nalgebra::{DMatrix, DVector};
+use num_complex::Complex64;
 use schemars::JsonSchema;
 use serde::Serialize;
 
@@ -17,29 +20,159 @@ pub enum ExactMethod {
     MatrixExponential,
 }
 
+/// Modal superposition: the coordinates c = V⁻¹ y0 of the initial state in the eigenbasis.
+struct Modal {
+    lambda: Vec<Complex64>,
+    /// Columns c_j v_j, so that y(t) = Re Σ_j (c_j v_j) e^{λ_j t}.
+    scaled_vectors: DMatrix<Complex64>,
+}
+
+/// Propagation by the matrix exponential, with the last state cached so that a monotonic
+/// uniform grid costs one exponential and one matrix-vector product per sample.
+struct Exponential {
+    a: DMatrix<f64>,
+    y0: DVector<f64>,
+    /// (t, y(t)) of the last evaluation.
+    last: Option<(f64, DVector<f64>)>,
+    /// (Δt, e^{A Δt}) of the last forward increment.
+    step: Option<(f64, DMatrix<f64>)>,
+}
+
+enum Evaluation {
+    Modal(Modal),
+    Exponential(Exponential),
+}
+
 /// The exact response of the homogeneous system from y0 = [q(0), q̇(0)].
-pub struct ExactSolution {}
+pub struct ExactSolution {
+    eval: Evaluation,
+}
+
+/// Two increments closer than this (relative) share one e^{A Δt}. Sample times k·Δt differ
+/// from their neighbours by Δt up to a few ulps; the state error of using the cached
+/// exponential is then |ẏ|·8ε·Δt per sample, far below the 1e-10 the method promises.
+const SAME_STEP_REL: f64 = 8.0 * f64::EPSILON;
 
 impl ExactSolution {
     /// Build the exact solution. Uses the matrix exponential when the eigenvector condition
-    /// number exceeds `max_condition`.
+    /// number exceeds `max_condition` (the modal coordinates c = V⁻¹ y0 then lose about
+    /// log10 κ digits), or when V cannot be factorized at all.
     pub fn new(
         sys: &LinearSystem,
         modes: &ComplexModes,
         y0: &[f64],
         max_condition: f64,
     ) -> Result<ExactSolution, SolveError> {
-        let _ = (sys, modes, y0, max_condition);
-        todo!("issue 3")
+        let nn = 2 * sys.dofs();
+        if y0.len() != nn {
+            return Err(SolveError::Setup(format!(
+                "the initial state has {} entries, expected {nn}",
+                y0.len()
+            )));
+        }
+        if y0.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::Setup("the initial state is not finite".into()));
+        }
+        if modes.vectors.nrows() != nn
+            || modes.vectors.ncols() != nn
+            || modes.eigenvalues.len() != nn
+        {
+            return Err(SolveError::Setup(
+                "the complex modes do not belong to this system".into(),
+            ));
+        }
+        let well_conditioned =
+            modes.condition_number.is_finite() && modes.condition_number <= max_condition;
+        if well_conditioned {
+            if let Some(modal) = Modal::new(modes, y0) {
+                return Ok(ExactSolution {
+                    eval: Evaluation::Modal(modal),
+                });
+            }
+        }
+        let a = analysis::state_matrix(sys).map_err(|e| SolveError::Setup(e.to_string()))?;
+        Ok(ExactSolution {
+            eval: Evaluation::Exponential(Exponential {
+                a,
+                y0: DVector::from_column_slice(y0),
+                last: None,
+                step: None,
+            }),
+        })
     }
 
     pub fn method(&self) -> ExactMethod {
-        todo!("issue 3")
+        match self.eval {
+            Evaluation::Modal(_) => ExactMethod::ComplexModes,
+            Evaluation::Exponential(_) => ExactMethod::MatrixExponential,
+        }
     }
 
-    /// The state [q, q̇] at time t (2n entries) into `out`.
+    /// The state [q, q̇] at time t (2n entries) into `out`. Any t is allowed (also t < 0 and
+    /// out of order); `&mut self` because the exponential path caches its last state.
+    ///
+    /// # Panics
+    /// When `out` does not have 2n entries (a programming error, not user input).
     pub fn state_at(&mut self, t: f64, out: &mut [f64]) {
-        let _ = (t, out);
-        todo!("issue 3")
+        match &mut self.eval {
+            Evaluation::Modal(m) => m.state_at(t, out),
+            Evaluation::Exponential(e) => e.state_at(t, out),
+        }
+    }
+}
+
+impl Modal {
+    fn new(modes: &ComplexModes, y0: &[f64]) -> Option<Modal> {
+        let b = DVector::from_iterator(y0.len(), y0.iter().map(|&v| Complex64::new(v, 0.0)));
+        let c = modes.vectors.clone().lu().solve(&b)?;
+        if c.iter().any(|z| !z.re.is_finite() || !z.im.is_finite()) {
+            return None;
+        }
+        let mut scaled_vectors = modes.vectors.clone();
+        for (j, mut col) in scaled_vectors.column_iter_mut().enumerate() {
+            col *= c[j];
+        }
+        Some(Modal {
+            lambda: modes.eigenvalues.iter().copied().collect(),
+            scaled_vectors,
+        })
+    }
+
+    fn state_at(&self, t: f64, out: &mut [f64]) {
+        assert_eq!(out.len(), self.scaled_vectors.nrows(), "state length");
+        out.iter_mut().for_each(|v| *v = 0.0);
+        for (j, col) in self.scaled_vectors.column_iter().enumerate() {
+            let e = (self.lambda[j] * t).exp();
+            for (o, v) in out.iter_mut().zip(col.iter()) {
+                // Re(v e) without forming the complex product.
+                *o += v.re * e.re - v.im * e.im;
+            }
+        }
+    }
+}
+
+impl Exponential {
+    fn state_at(&mut self, t: f64, out: &mut [f64]) {
+        assert_eq!(out.len(), self.y0.len(), "state length");
+        let y = match self.last.take() {
+            Some((t_last, y_last)) if t >= t_last => {
+                let dt = t - t_last;
+                if dt == 0.0 {
+                    y_last
+                } else {
+                    let step = match self.step.take() {
+                        Some((h, e)) if (dt - h).abs() <= SAME_STEP_REL * h.abs() => (h, e),
+                        _ => (dt, (&self.a * dt).exp()),
+                    };
+                    let y = &step.1 * y_last;
+                    self.step = Some(step);
+                    y
+                }
+            }
+            // Backwards or first call: from y0 directly, e^{A t} y0.
+            _ => (&self.a * t).exp() * &self.y0,
+        };
+        out.copy_from_slice(y.as_slice());
+        self.last = Some((t, y));
     }
 }

@@ -1,0 +1,229 @@
+//! diffsol's adaptive implicit methods (BDF, TR-BDF2, ESDIRK34) on the first-order
+//! mass-matrix form, streaming the samples as the integrator passes them.
+//!
+//! Backend: dense `NalgebraMat` + `NalgebraLU` (partial pivoting) for small or dense
+//! systems; `FaerSparseMat` + `FaerSparseLU` when the system is large and sparse. diffsol's
+//! dense `FaerLU` is deliberately not used: it pivots fully and is ~10× slower per
+//! factorization at n = 2000 (NUMERICS-NOTES.md).
+
+use super::first_order::FirstOrderForm;
+use super::{DirectStats, SampleSink};
+use crate::model::{DirectMethod, DirectSettings, Sampling};
+use crate::solutions::SolveError;
+use crate::system::LinearSystem;
+use diffsol::error::OdeSolverError;
+use diffsol::{
+    DiffsolError, FaerSparseLU, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeEquations,
+    OdeSolverMethod, OdeSolverProblem, OdeSolverStopReason, Op, Vector,
+};
+use std::ops::ControlFlow;
+
+/// From this many states on, a sparse enough system goes to the sparse backend: below it a
+/// dense LU of the 2n × 2n Newton matrix costs microseconds and wins.
+const SPARSE_MIN_STATES: usize = 200;
+/// Largest fill of the Newton matrix for which the sparse backend is chosen.
+const SPARSE_MAX_DENSITY: f64 = 0.1;
+
+pub(super) fn integrate(
+    sys: &LinearSystem,
+    y0: &[f64],
+    settings: &DirectSettings,
+    sampling: &Sampling,
+    max_steps: usize,
+    on_sample: &mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+) -> Result<DirectStats, SolveError> {
+    if !(settings.rtol.is_finite() && settings.rtol > 0.0)
+        || !(settings.atol.is_finite() && settings.atol > 0.0)
+    {
+        return Err(SolveError::Setup(format!(
+            "rtol and atol must be positive, got {} and {}",
+            settings.rtol, settings.atol
+        )));
+    }
+    let form = FirstOrderForm::new(sys);
+    if form.nstates() >= SPARSE_MIN_STATES && form.newton_density() <= SPARSE_MAX_DENSITY {
+        run_sparse(&form, y0, settings, sampling, max_steps, on_sample)
+    } else {
+        run_dense(&form, y0, settings, sampling, max_steps, on_sample)
+    }
+}
+
+/// Build the problem on one backend and run the chosen method. A macro rather than a
+/// generic function: diffsol's method constructors carry backend-specific bounds that do
+/// not abstract cleanly over `M: Matrix`.
+macro_rules! backend_runner {
+    ($name:ident, $mat:ty, $ls:ty) => {
+        fn $name(
+            form: &FirstOrderForm,
+            y0: &[f64],
+            settings: &DirectSettings,
+            sampling: &Sampling,
+            max_steps: usize,
+            on_sample: &mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+        ) -> Result<DirectStats, SolveError> {
+            let nstates = form.nstates();
+            let mut problem = OdeBuilder::<$mat>::new()
+                .rtol(settings.rtol)
+                .atol([settings.atol])
+                .rhs_implicit(
+                    |x, _p, _t, y| form.apply(x, y),
+                    |_x, _p, _t, v, y| form.apply(v, y),
+                )
+                .mass(|v, _p, _t, beta, y| form.mass_gemv(v, beta, y))
+                .init(|_p, _t, y| y.copy_from_slice(y0), nstates)
+                .build()
+                .map_err(|e| SolveError::Setup(format!("diffsol problem: {e}")))?;
+            problem.ode_options.max_number_timesteps = max_steps;
+            // The Jacobian is constant: evaluate it once. (BDF still refactorizes the Newton matrix
+            // when its step size changes; that is the `factorizations` count.)
+            problem.ode_options.update_rhs_jacobian_after_steps = usize::MAX;
+
+            let mut stats = DirectStats {
+                method: settings.method.name().to_string(),
+                max_steps,
+                ..DirectStats::default()
+            };
+            let setup = |e: DiffsolError| SolveError::Setup(format!("diffsol solver: {e}"));
+            let result = match settings.method {
+                DirectMethod::Bdf => {
+                    let solver = problem.bdf::<$ls>().map_err(setup)?;
+                    drive(
+                        solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
+                    )
+                }
+                DirectMethod::TrBdf2 => {
+                    let solver = problem.tr_bdf2::<$ls>().map_err(setup)?;
+                    drive(
+                        solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
+                    )
+                }
+                DirectMethod::Esdirk34 => {
+                    let solver = problem.esdirk34::<$ls>().map_err(setup)?;
+                    drive(
+                        solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
+                    )
+                }
+                other => Err(SolveError::Setup(format!(
+                    "`{}` is not an adaptive diffsol method",
+                    other.name()
+                ))),
+            };
+            result.map(|()| stats)
+        }
+    };
+}
+
+backend_runner!(run_dense, NalgebraMat<f64>, NalgebraLU<f64>);
+backend_runner!(run_sparse, FaerSparseMat<f64>, FaerSparseLU<f64>);
+
+/// Step the solver to the last sample, emitting every sample it passes (interpolated by the
+/// method's own dense output), and collect the statistics (also on failure, for the log).
+fn drive<'a, Eqn, S>(
+    mut solver: S,
+    problem: &'a OdeSolverProblem<Eqn>,
+    y0: &[f64],
+    sampling: &Sampling,
+    max_steps: usize,
+    on_sample: &mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+    stats: &mut DirectStats,
+) -> Result<(), SolveError>
+where
+    Eqn: OdeEquations<T = f64> + 'a,
+    S: OdeSolverMethod<'a, Eqn>,
+{
+    let count = sampling.count();
+    let mut sink = SampleSink {
+        on_sample,
+        next: 0,
+        count,
+    };
+    sink.emit(0.0, y0)?;
+    let t_end = sampling.time(count - 1);
+    let outcome = if sink.done() {
+        Ok(())
+    } else {
+        solver
+            .set_stop_time(t_end)
+            .map_err(|e| SolveError::Setup(format!("stop time {t_end} s: {e}")))?;
+        step_loop(&mut solver, sampling, max_steps, &mut sink)
+    };
+
+    let s = solver.get_statistics();
+    stats.steps = s.number_of_steps;
+    stats.rejected_steps = s.number_of_error_test_failures;
+    stats.newton_iterations = s.number_of_nonlinear_solver_iterations;
+    stats.newton_failures = s.number_of_nonlinear_solver_fails;
+    stats.factorizations = s.number_of_linear_solver_setups;
+    let rhs = problem.eqn.rhs().statistics();
+    stats.rhs_evaluations = rhs.number_of_calls;
+    stats.jacobian_evaluations = rhs.number_of_matrix_evals;
+    outcome
+}
+
+fn step_loop<'a, Eqn, S>(
+    solver: &mut S,
+    sampling: &Sampling,
+    max_steps: usize,
+    sink: &mut SampleSink<'_>,
+) -> Result<(), SolveError>
+where
+    Eqn: OdeEquations<T = f64> + 'a,
+    S: OdeSolverMethod<'a, Eqn>,
+{
+    loop {
+        let reason = solver.step().map_err(|e| {
+            let t = solver.state().t;
+            match e {
+                DiffsolError::OdeSolverError(OdeSolverError::TooManyTimesteps { time, .. }) => {
+                    SolveError::StepLimit {
+                        limit: max_steps,
+                        t: time,
+                    }
+                }
+                _ if !all_finite(&solver.state().y.clone_as_vec()) => SolveError::NonFinite { t },
+                other => SolveError::Integrator {
+                    t,
+                    message: other.to_string(),
+                },
+            }
+        })?;
+        let state = solver.state();
+        let t_now = state.t;
+        if !all_finite(&state.y.clone_as_vec()) {
+            return Err(SolveError::NonFinite { t: t_now });
+        }
+        let reached_end = matches!(reason, OdeSolverStopReason::TstopReached);
+        while !sink.done() {
+            let t_k = sampling.time(sink.next);
+            if t_k > t_now && !reached_end {
+                break;
+            }
+            let y = if t_k >= t_now {
+                solver.state().y.clone_as_vec()
+            } else {
+                solver
+                    .interpolate(t_k)
+                    .map_err(|e| SolveError::Integrator {
+                        t: t_k,
+                        message: format!("interpolation: {e}"),
+                    })?
+                    .clone_as_vec()
+            };
+            sink.emit(t_k, &y)?;
+        }
+        if sink.done() {
+            return Ok(());
+        }
+        if reached_end {
+            // Only reachable if the sample grid and the stop time disagree.
+            return Err(SolveError::Integrator {
+                t: t_now,
+                message: "stopped before the last sample".into(),
+            });
+        }
+    }
+}
+
+fn all_finite(y: &[f64]) -> bool {
+    y.iter().all(|v| v.is_finite())
+}
