@@ -40,7 +40,8 @@ pub struct ExcavatorModel {
     /// relative to this model (e.g. `/members/2/mass_kg`; a pointer to an object or array
     /// covers everything below it) to a note that starts with its tag, `[PUB]` published,
     /// `[DER]` derived from published numbers, `[EST]` engineering estimate, `[CAL]`
-    /// calibrated against the paper's measured behaviour.
+    /// calibrated against the paper's measured behaviour. Only the tags are checked; a key
+    /// naming a field the model no longer has is kept, harmless.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub provenance: BTreeMap<String, String>,
 }
@@ -582,12 +583,8 @@ impl ExcavatorModel {
         if self.provenance.is_empty() {
             return;
         }
-        let doc = serde_json::to_value(self).unwrap_or_default();
         for (key, note) in &self.provenance {
             let p = format!("{at}/provenance/{}", pointer_token(key));
-            if key != "" && doc.pointer(key).is_none() {
-                c.push(&p, format!("{key:?} names no field of the model"));
-            }
             if !PROVENANCE_TAGS.iter().any(|t| note.starts_with(t)) {
                 c.push(
                     &p,

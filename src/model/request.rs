@@ -286,10 +286,45 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, Inp
     Ok(value)
 }
 
+/// serde buffers an internally tagged enum (`Model`, tagged by `kind`) before it
+/// deserializes the variant, so a shape error inside the model loses its path and points at
+/// `/model`. Deserialize the variant again on its own to recover the full pointer.
+fn refine_model_error(bytes: &[u8], err: InputError) -> InputError {
+    let InputError::Schema(v) = &err else {
+        return err;
+    };
+    if v.len() != 1 || v[0].pointer != "/model" {
+        return err;
+    }
+    let Ok(serde_json::Value::Object(mut doc)) = serde_json::from_slice(bytes) else {
+        return err;
+    };
+    let Some(serde_json::Value::Object(mut model)) = doc.remove("model") else {
+        return err;
+    };
+    let kind = model.remove("kind");
+    let inner = serde_json::Value::Object(model);
+    let path = match kind.as_ref().and_then(|k| k.as_str()) {
+        Some("excavator") => serde_path_to_error::deserialize::<_, super::ExcavatorModel>(inner)
+            .err()
+            .map(|e| (path_to_pointer(e.path()), e.into_inner().to_string())),
+        Some("matrices") => serde_path_to_error::deserialize::<_, super::MatricesModel>(inner)
+            .err()
+            .map(|e| (path_to_pointer(e.path()), e.into_inner().to_string())),
+        _ => None,
+    };
+    match path {
+        Some((pointer, detail)) if !pointer.is_empty() => {
+            InputError::Schema(vec![Violation::new(format!("/model{pointer}"), detail)])
+        }
+        _ => err,
+    }
+}
+
 impl RunRequest {
     /// Parse a request body.
     pub fn parse(bytes: &[u8]) -> Result<RunRequest, InputError> {
-        parse_json(bytes)
+        parse_json(bytes).map_err(|e| refine_model_error(bytes, e))
     }
 
     /// Rules on the run settings (not the model): times, tolerances, limits.
