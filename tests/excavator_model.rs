@@ -170,7 +170,8 @@ fn transmission_functions_and_jacobians_match_finite_differences() {
             chain.masses(&q).expect("masses")
         };
         let (plus, minus) = (at(step), at(-step));
-        for (n, (_, _, jx, jz)) in lin.points.iter().enumerate() {
+        for (n, pt) in lin.points.iter().enumerate() {
+            let (jx, jz) = (&pt.dx_dq, &pt.dz_dq);
             let fx = (plus[n].1.x - minus[n].1.x) / (2.0 * step);
             let fz = (plus[n].1.z - minus[n].1.z) / (2.0 * step);
             assert!((fx - jx[j]).abs() < 1e-6 * (1.0 + fx.abs()), "dx{n}/dq{j}");

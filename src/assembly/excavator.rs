@@ -17,10 +17,19 @@ use num_dual::{Dual64, HyperDual64};
 /// The coordinate names, in matrix order (MODEL.md §1).
 pub const COORDINATES: [&str; 6] = ["theta0", "theta1", "theta2", "theta3", "theta4", "theta5"];
 
+/// One mass point at rest with its Jacobian rows J_t = ∂r_t/∂q.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MassPoint {
+    pub mass: f64,
+    pub at: P<f64>,
+    pub dx_dq: [f64; 6],
+    pub dz_dq: [f64; 6],
+}
+
 /// First-order kinematics at q = 0: every mass point's Jacobian rows and the ω_i.
 pub struct Linearization {
-    /// (m, position at rest, ∂x/∂q, ∂z/∂q) of every mass point ([`Chain::masses`] order).
-    pub points: Vec<(f64, P<f64>, [f64; 6], [f64; 6])>,
+    /// Every mass point, in [`Chain::masses`] order.
+    pub points: Vec<MassPoint>,
     /// ω_i = ∂φ_i/∂q for L1 … L5.
     pub omega: [[f64; 6]; 5],
     /// Cylinder lengths c3, c4, c5 at the pose [m].
@@ -34,7 +43,12 @@ pub fn linearize(chain: &Chain) -> Option<Linearization> {
     let rest = chain.masses(&[0.0; 6])?;
     let mut points: Vec<_> = rest
         .iter()
-        .map(|(m, p)| (*m, *p, [0.0; 6], [0.0; 6]))
+        .map(|(m, p)| MassPoint {
+            mass: *m,
+            at: *p,
+            dx_dq: [0.0; 6],
+            dz_dq: [0.0; 6],
+        })
         .collect();
     let mut omega = [[0.0; 6]; 5];
     let mut lengths = [0.0; 3];
@@ -43,8 +57,8 @@ pub fn linearize(chain: &Chain) -> Option<Linearization> {
         let mut q = [Dual64::from(0.0); 6];
         q[j] = Dual64::from(0.0).derivative();
         for (pt, (_, p)) in points.iter_mut().zip(chain.masses(&q)?) {
-            pt.2[j] = p.x.eps;
-            pt.3[j] = p.z.eps;
+            pt.dx_dq[j] = p.x.eps;
+            pt.dz_dq[j] = p.z.eps;
         }
         for (w, phi) in omega.iter_mut().zip(chain.frames(&q).phi) {
             w[j] = phi.eps;
@@ -132,10 +146,11 @@ pub fn assemble(
 
     // M: Σ m J_tᵀJ_t + J_y ω ᵀω (MODEL.md §2, eqs. 6-7) and the slew block M22.
     let mut m = DMatrix::<f64>::zeros(6, 6);
-    for (mass, _, jx, jz) in &lin.points {
+    for pt in &lin.points {
+        let (jx, jz) = (&pt.dx_dq, &pt.dz_dq);
         for r in 0..6 {
             for c in 0..6 {
-                m[(r, c)] += mass * (jx[r] * jx[c] + jz[r] * jz[c]);
+                m[(r, c)] += pt.mass * (jx[r] * jx[c] + jz[r] * jz[c]);
             }
         }
     }
@@ -162,7 +177,7 @@ pub fn assemble(
             .iter()
             .enumerate()
             .filter(|(i, _)| *i != 0)
-            .map(|(_, (mass, p, _, _))| mass * (p.x - axis).powi(2))
+            .map(|(_, pt)| pt.mass * (pt.at.x - axis).powi(2))
             .sum::<f64>();
     m[(2, 2)] = m22;
     let total_mass = chain.total_mass();
@@ -280,7 +295,7 @@ pub fn assemble(
             G * lin
                 .points
                 .iter()
-                .map(|(mass, _, _, jz)| mass * jz[j])
+                .map(|pt| pt.mass * pt.dz_dq[j])
                 .sum::<f64>()
         })
         .collect();
@@ -390,15 +405,11 @@ pub fn assemble(
 
     // Statics (MODEL.md §6).
     let weight = G * total_mass;
-    let moment: f64 = lin
-        .points
-        .iter()
-        .map(|(mass, p, _, _)| G * mass * p.x)
-        .sum();
+    let moment: f64 = lin.points.iter().map(|pt| G * pt.mass * pt.at.x).sum();
     let xt = s.tipping_line_m();
     let (mut stab, mut over) = (0.0, 0.0);
-    for (mass, p, _, _) in &lin.points {
-        let arm = G * mass * (xt - p.x);
+    for pt in &lin.points {
+        let arm = G * pt.mass * (xt - pt.at.x);
         if arm >= 0.0 {
             stab += arm;
         } else {
