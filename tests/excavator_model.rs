@@ -576,3 +576,68 @@ fn requests_at_80_and_90_c_differ_only_in_the_oil() {
     }
     assert_eq!(a, b);
 }
+
+#[test]
+fn alternative_inputs_give_the_same_physics() {
+    let base = default_model(80.0);
+    let (sys0, asm0) = build(&base);
+    // Slew: motor displacement × gear ratio is the platform displacement (eq. 12).
+    let mut m = base.clone();
+    m.slew.displacement_m3_per_rad = None;
+    m.slew.motor_displacement_m3_per_rad = Some(1.906e-4);
+    m.slew.gear_ratio = Some(10.0);
+    m.slew.damping_nms_per_rad = None;
+    m.slew.damping_ratio = Some(0.1);
+    let (sys, _) = build(&m);
+    assert!(rel(sys.k[(2, 2)], sys0.k[(2, 2)]) < 1e-12);
+    let b2 = 2.0 * 0.1 * (sys.k[(2, 2)] * sys.m[(2, 2)]).sqrt();
+    assert!(rel(sys.f[(2, 2)], b2) < 1e-12);
+    // Ground: k_o and b_o given directly reproduce eqs. 11 and 14.
+    let mut m = base.clone();
+    m.support.reaction_modulus_n_per_m3 = None;
+    m.support.damping_modulus_s = None;
+    m.support.k_o_n_per_m = Some(asm0.ground.k_o_n_per_m);
+    m.support.b_o_ns_per_m = Some(asm0.ground.b_o_ns_per_m);
+    assert_eq!(build(&m).0, sys0);
+    // A soil preset: medium-dense sand, mid-range of 9.6-80 MN/m³ (Bowles).
+    let mut m = base.clone();
+    m.support.reaction_modulus_n_per_m3 = None;
+    m.support.soil = Some(excavator_dyn::model::excavator::Soil::MediumDenseSand);
+    assert!(rel(build(&m).1.ground.k_o_n_per_m, 44.8e6 * 1.58) < 1e-12);
+    // Both tracks' footprint doubles the ground stiffness (DEFAULT-MACHINE.md §5.2).
+    let mut m = base.clone();
+    m.support.footprint = excavator_dyn::model::excavator::Footprint::BothTracks;
+    assert!(
+        rel(
+            build(&m).1.ground.k_o_n_per_m,
+            2.0 * asm0.ground.k_o_n_per_m
+        ) < 1e-12
+    );
+    // A radial reading of eq. 16's gap gives about 8× the damping (DEFAULT-MACHINE.md §3).
+    let mut m = base.clone();
+    m.cylinders.boom.clearance_reading = excavator_dyn::model::excavator::ClearanceReading::Radial;
+    let ratio = derived(&build(&m).1, "b_c3") / derived(&asm0, "b_c3");
+    assert!((7.9..8.0).contains(&ratio), "radial/diametral = {ratio}");
+    // Eq. 6's joint-rate form changes M but keeps it SPD and the total mass.
+    let mut m = base;
+    m.kinetic_energy = excavator_dyn::model::excavator::KineticEnergyForm::JointRate;
+    let (sys, _) = build(&m);
+    assert!(sys.m.clone().cholesky().is_some());
+    assert!(rel(sys.m[(0, 0)], 16_000.0) < 1e-12);
+    assert!((&sys.m - &sys0.m).amax() > 1.0, "the two forms differ");
+}
+
+#[test]
+fn schema_is_generated_from_the_types() {
+    let schema = serde_json::to_value(schemars::schema_for!(RunRequest)).expect("schema");
+    let text = schema.to_string();
+    for field in [
+        "pose_deg",
+        "clearance_reading",
+        "provenance",
+        "four_bar",
+        "j_y_kg_m2",
+    ] {
+        assert!(text.contains(field), "schema lacks {field}");
+    }
+}

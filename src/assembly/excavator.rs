@@ -246,18 +246,8 @@ pub fn assemble(
     f[(1, 1)] = 2.0 * b_o * a * a;
 
     // Oil.
-    row(
-        "E_u",
-        e,
-        "Pa",
-        oil.source.split("; ").next().unwrap_or("").to_string(),
-    );
-    row(
-        "eta",
-        eta,
-        "Pa·s",
-        oil.source.split("; ").nth(1).unwrap_or("").to_string(),
-    );
+    row("E_u", e, "Pa", oil.bulk_modulus_source.clone());
+    row("eta", eta, "Pa·s", oil.viscosity_source.clone());
     if let Some(rho) = oil.density_kg_m3 {
         row("rho", rho, "kg/m³", "875 [1 − 6.5e-4 (T − 15 °C)]".into());
     }

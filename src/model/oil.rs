@@ -94,6 +94,11 @@ pub struct ResolvedOil {
     pub temperature_c: Option<f64>,
     /// Density [kg/m³] when η was derived from a kinematic viscosity.
     pub density_kg_m3: Option<f64>,
+    /// Where E_u came from.
+    pub bulk_modulus_source: String,
+    /// Where η came from.
+    pub viscosity_source: String,
+    /// Both, for the run's report.
     pub source: String,
 }
 
@@ -232,6 +237,8 @@ impl Oil {
                 temperature_c: t,
                 density_kg_m3: rho,
                 source: format!("{s_e}; {s_eta}"),
+                bulk_modulus_source: s_e,
+                viscosity_source: s_eta,
             }),
             _ => Err(c.violations),
         }
