@@ -641,3 +641,19 @@ fn schema_is_generated_from_the_types() {
         assert!(text.contains(field), "schema lacks {field}");
     }
 }
+
+#[test]
+fn provenance_notes_must_carry_a_tag() {
+    let mut m = default_model(80.0);
+    m.provenance
+        .insert("/members/0/mass_kg".into(), "from a brochure".into());
+    let v = violations(&m);
+    assert!(
+        has(
+            &v,
+            "/model/provenance/~1members~10~1mass_kg",
+            "must start with one of [PUB]"
+        ),
+        "{v:?}"
+    );
+}
