@@ -163,7 +163,7 @@ fn sdof_closed_form(m: f64, c: f64, k: f64, q0: f64, v0: f64, t: f64) -> f64 {
 #[test]
 fn single_oscillator_exact_matches_closed_form() {
     // ω = 5 rad/s; ζ = 0.05 (under), 1 (critical: defective, needs the fallback), 2.5 (over).
-    let (m, k) = (2.0, 50.0);
+    let (m, k): (f64, f64) = (2.0, 50.0);
     let sampling = Sampling {
         t_end_s: 10.0,
         interval_s: 0.005,
@@ -174,7 +174,7 @@ fn single_oscillator_exact_matches_closed_form() {
         (1.0, ExactMethod::MatrixExponential),
         (2.5, ExactMethod::ComplexModes),
     ] {
-        let c = 2.0 * zeta * (k * m as f64).sqrt();
+        let c = 2.0 * zeta * (k * m).sqrt();
         let sys = sdof(m, c, k);
         let (method, got) = exact_samples(&sys, &[q0, v0], &sampling);
         let reference: Vec<Vec<f64>> = (0..sampling.count())
@@ -350,9 +350,9 @@ fn classical_modal_is_exact_only_for_proportional_damping() {
 fn classical_modal_closed_forms_cover_all_damping_regimes() {
     // A single DOF is always "proportional": classical must equal the closed form for
     // under-, critically and over-damped motion, and for ω² < 0 (exponential growth).
-    let (m, k) = (2.0, 50.0);
+    let (m, k): (f64, f64) = (2.0, 50.0);
     for zeta in [0.05, 1.0, 2.5] {
-        let c = 2.0 * zeta * (k * m as f64).sqrt();
+        let c = 2.0 * zeta * (k * m).sqrt();
         let sys = sdof(m, c, k);
         let cm = ClassicalModal::new(&sys, &analysis::normal_modes(&sys).unwrap(), &[0.3, -1.0]);
         for t in [0.0, 0.1, 1.0, 3.0, 9.0] {

@@ -20,6 +20,9 @@ use schemars::JsonSchema;
 use serde::Serialize;
 use std::ops::ControlFlow;
 
+/// The sample callback: `on_sample(k, t_k, y_k)`, `Break` to stop the run.
+pub type SampleFn<'a> = dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()> + 'a;
+
 /// Solver statistics of one direct run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, JsonSchema)]
 pub struct DirectStats {
@@ -56,7 +59,7 @@ pub fn integrate(
     settings: &DirectSettings,
     sampling: &Sampling,
     max_steps: usize,
-    on_sample: &mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+    on_sample: &mut SampleFn<'_>,
 ) -> Result<DirectStats, SolveError> {
     check_inputs(sys, y0, sampling)?;
     match settings.method {
@@ -99,9 +102,9 @@ fn check_inputs(sys: &LinearSystem, y0: &[f64], sampling: &Sampling) -> Result<(
     if y0.iter().any(|v| !v.is_finite()) {
         return Err(SolveError::Setup("the initial state is not finite".into()));
     }
-    if !(sampling.interval_s.is_finite() && sampling.interval_s > 0.0)
-        || !(sampling.t_end_s.is_finite() && sampling.t_end_s >= 0.0)
-    {
+    let interval_ok = sampling.interval_s.is_finite() && sampling.interval_s > 0.0;
+    let end_ok = sampling.t_end_s.is_finite() && sampling.t_end_s >= 0.0;
+    if !(interval_ok && end_ok) {
         return Err(SolveError::Setup(format!(
             "sampling needs a positive interval and a non-negative end, got interval {} s, end {} s",
             sampling.interval_s, sampling.t_end_s
@@ -112,7 +115,7 @@ fn check_inputs(sys: &LinearSystem, y0: &[f64], sampling: &Sampling) -> Result<(
 
 /// Hands samples to the caller in order and turns `Break` into `SolveError::Stopped`.
 struct SampleSink<'s> {
-    on_sample: &'s mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+    on_sample: &'s mut SampleFn<'s>,
     /// Index of the next sample to emit.
     next: usize,
     count: usize,

@@ -48,10 +48,12 @@ pub struct ExactSolution {
     eval: Evaluation,
 }
 
-/// Two increments closer than this (relative) share one e^{A Δt}. Sample times k·Δt differ
-/// from their neighbours by Δt up to a few ulps; the state error of using the cached
-/// exponential is then |ẏ|·8ε·Δt per sample, far below the 1e-10 the method promises.
-const SAME_STEP_REL: f64 = 8.0 * f64::EPSILON;
+/// Two increments closer than this share one e^{A Δt}: SAME_STEP_REL · (|Δt| + |t|). A time t
+/// is itself only known to an ulp of t, so sample times k·Δt differ from their neighbours
+/// by Δt ± a few ulp(t), far more than ulp(Δt). Reusing the cached exponential shifts the
+/// state by at most that much in time (|ẏ|·4ε·|t|); the shift does not accumulate because
+/// the state is re-anchored at the requested t each time and Σ (Δt_cached − Δt_k) telescopes.
+const SAME_STEP_REL: f64 = 4.0 * f64::EPSILON;
 
 impl ExactSolution {
     /// Build the exact solution. Uses the matrix exponential when the eigenvector condition
@@ -161,7 +163,9 @@ impl Exponential {
                     y_last
                 } else {
                     let step = match self.step.take() {
-                        Some((h, e)) if (dt - h).abs() <= SAME_STEP_REL * h.abs() => (h, e),
+                        Some((h, e)) if (dt - h).abs() <= SAME_STEP_REL * (h.abs() + t.abs()) => {
+                            (h, e)
+                        }
                         _ => (dt, (&self.a * dt).exp()),
                     };
                     let y = &step.1 * y_last;

@@ -5,7 +5,6 @@
 //! - [`classical`]: the paper's classical modal superposition (eq. 18);
 //! - [`direct`]: direct implicit integration (diffsol BDF / TR-BDF2 / ESDIRK34 on the
 //!   mass-matrix first-order form; generalized-α on the second-order form).
-//! PLACEHOLDER — to be written (issue 3).
 
 pub mod classical;
 pub mod direct;

@@ -7,7 +7,7 @@
 //! factorization at n = 2000 (NUMERICS-NOTES.md).
 
 use super::first_order::FirstOrderForm;
-use super::{DirectStats, SampleSink};
+use super::{DirectStats, SampleFn, SampleSink};
 use crate::model::{DirectMethod, DirectSettings, Sampling};
 use crate::solutions::SolveError;
 use crate::system::LinearSystem;
@@ -16,7 +16,6 @@ use diffsol::{
     DiffsolError, FaerSparseLU, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeEquations,
     OdeSolverMethod, OdeSolverProblem, OdeSolverStopReason, Op, Vector,
 };
-use std::ops::ControlFlow;
 
 /// From this many states on, a sparse enough system goes to the sparse backend: below it a
 /// dense LU of the 2n × 2n Newton matrix costs microseconds and wins.
@@ -30,11 +29,10 @@ pub(super) fn integrate(
     settings: &DirectSettings,
     sampling: &Sampling,
     max_steps: usize,
-    on_sample: &mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+    on_sample: &mut SampleFn<'_>,
 ) -> Result<DirectStats, SolveError> {
-    if !(settings.rtol.is_finite() && settings.rtol > 0.0)
-        || !(settings.atol.is_finite() && settings.atol > 0.0)
-    {
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    if !(positive(settings.rtol) && positive(settings.atol)) {
         return Err(SolveError::Setup(format!(
             "rtol and atol must be positive, got {} and {}",
             settings.rtol, settings.atol
@@ -59,7 +57,7 @@ macro_rules! backend_runner {
             settings: &DirectSettings,
             sampling: &Sampling,
             max_steps: usize,
-            on_sample: &mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+            on_sample: &mut SampleFn<'_>,
         ) -> Result<DirectStats, SolveError> {
             let nstates = form.nstates();
             let mut problem = OdeBuilder::<$mat>::new()
@@ -124,7 +122,7 @@ fn drive<'a, Eqn, S>(
     y0: &[f64],
     sampling: &Sampling,
     max_steps: usize,
-    on_sample: &mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+    on_sample: &mut SampleFn<'_>,
     stats: &mut DirectStats,
 ) -> Result<(), SolveError>
 where

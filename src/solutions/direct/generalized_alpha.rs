@@ -15,12 +15,11 @@
 //! F = 0). The system is linear, so each step is one solve with the constant effective
 //! matrix S = (1−α_m) M + (1−α_f) γ h F + (1−α_f) β h² K, factorized once.
 
-use super::{DirectStats, SampleSink};
+use super::{DirectStats, SampleFn, SampleSink};
 use crate::model::{DirectSettings, Sampling};
 use crate::solutions::SolveError;
 use crate::system::LinearSystem;
 use nalgebra::DVector;
-use std::ops::ControlFlow;
 
 /// How far interval / h may be from a whole number (relative) for the outputs to coincide
 /// with steps.
@@ -32,7 +31,7 @@ pub(super) fn integrate(
     settings: &DirectSettings,
     sampling: &Sampling,
     max_steps: usize,
-    on_sample: &mut dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()>,
+    on_sample: &mut SampleFn<'_>,
 ) -> Result<DirectStats, SolveError> {
     let rho = settings.rho_inf;
     if !(0.0..=1.0).contains(&rho) {
