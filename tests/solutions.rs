@@ -424,6 +424,7 @@ fn direct_methods_match_exact_within_their_tolerance() {
             stats.method
         );
         assert_eq!(stats.max_steps, 1_000_000);
+        assert_eq!(stats.linear_solver, "dense-nalgebra-lu");
         assert!(stats.steps > 0 && stats.factorizations > 0 && stats.rhs_evaluations > 0);
         // The Jacobian is constant: it should be evaluated a handful of times, not per step.
         assert!(
@@ -715,4 +716,60 @@ fn defective_system_falls_back_to_the_matrix_exponential() {
     let err = rel_error(&got, &reference, 2);
     println!("defective: error {err:.2e}");
     assert!(err <= 1e-10, "{err:e}");
+}
+
+/// A chain of n masses (2n states), tridiagonal M-free coupling: sparse for large n.
+fn chain(n: usize) -> LinearSystem {
+    let mut m = DMatrix::zeros(n, n);
+    let mut k = DMatrix::zeros(n, n);
+    let mut f = DMatrix::zeros(n, n);
+    for i in 0..n {
+        let s = 1.0 + 0.5 * (i as f64 * 0.7).sin();
+        m[(i, i)] = 10.0 * s;
+        k[(i, i)] = 2.0e4 * s;
+        f[(i, i)] = 20.0 + 10.0 * (i % 3) as f64;
+        if i + 1 < n {
+            k[(i, i + 1)] = -0.9e4;
+            k[(i + 1, i)] = -0.9e4;
+            f[(i, i + 1)] = -5.0;
+            f[(i + 1, i)] = -5.0;
+            m[(i, i + 1)] = 0.5;
+            m[(i + 1, i)] = 0.5;
+        }
+    }
+    LinearSystem {
+        coordinates: (0..n).map(|i| format!("q{i}")).collect(),
+        m,
+        f,
+        k,
+    }
+}
+
+#[test]
+fn large_sparse_system_uses_the_sparse_backend_and_matches_exact() {
+    // 300 states, 2 % fill: the sparse faer backend (FaerSparseMat + FaerSparseLU).
+    let sys = chain(150);
+    let mut y0 = vec![0.0; 300];
+    y0[0] = 0.01;
+    y0[150 + 75] = -1.0;
+    let sampling = Sampling {
+        t_end_s: 1.0,
+        interval_s: 0.01,
+    };
+    let (method, exact) = exact_samples(&sys, &y0, &sampling);
+    for m in [DirectMethod::Bdf, DirectMethod::Esdirk34] {
+        let started = std::time::Instant::now();
+        let (stats, got) =
+            run_direct(&sys, &y0, &settings(m, 1e-8, 1e-10), &sampling, 100_000).unwrap();
+        let err = rel_error(&got, &exact, sys.dofs());
+        println!(
+            "sparse 300 states {}: error {err:.2e} (exact by {method:?}), {} steps, {:.0} ms",
+            stats.method,
+            stats.steps,
+            started.elapsed().as_secs_f64() * 1e3
+        );
+        assert_eq!(stats.linear_solver, "sparse-faer-lu");
+        // Same promise as the 12-state case at rtol 1e-8.
+        assert!(err <= 1e-5, "{err:e}");
+    }
 }

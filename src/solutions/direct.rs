@@ -27,6 +27,9 @@ pub type SampleFn<'a> = dyn FnMut(usize, f64, &[f64]) -> ControlFlow<()> + 'a;
 #[derive(Debug, Clone, Default, PartialEq, Serialize, JsonSchema)]
 pub struct DirectStats {
     pub method: String,
+    /// Linear algebra of the Newton / effective-matrix solves: `dense-nalgebra-lu`
+    /// (partial pivoting) or `sparse-faer-lu` (large sparse systems).
+    pub linear_solver: String,
     /// Accepted steps.
     pub steps: usize,
     /// Rejected steps (error-test failures).

@@ -50,7 +50,7 @@ pub(super) fn integrate(
 /// generic function: diffsol's method constructors carry backend-specific bounds that do
 /// not abstract cleanly over `M: Matrix`.
 macro_rules! backend_runner {
-    ($name:ident, $mat:ty, $ls:ty) => {
+    ($name:ident, $mat:ty, $ls:ty, $label:literal) => {
         fn $name(
             form: &FirstOrderForm,
             y0: &[f64],
@@ -78,6 +78,7 @@ macro_rules! backend_runner {
 
             let mut stats = DirectStats {
                 method: settings.method.name().to_string(),
+                linear_solver: $label.to_string(),
                 max_steps,
                 ..DirectStats::default()
             };
@@ -111,8 +112,18 @@ macro_rules! backend_runner {
     };
 }
 
-backend_runner!(run_dense, NalgebraMat<f64>, NalgebraLU<f64>);
-backend_runner!(run_sparse, FaerSparseMat<f64>, FaerSparseLU<f64>);
+backend_runner!(
+    run_dense,
+    NalgebraMat<f64>,
+    NalgebraLU<f64>,
+    "dense-nalgebra-lu"
+);
+backend_runner!(
+    run_sparse,
+    FaerSparseMat<f64>,
+    FaerSparseLU<f64>,
+    "sparse-faer-lu"
+);
 
 /// Step the solver to the last sample, emitting every sample it passes (interpolated by the
 /// method's own dense output), and collect the statistics (also on failure, for the log).

@@ -81,6 +81,7 @@ pub(super) fn integrate(
 
     let mut stats = DirectStats {
         method: settings.method.name().to_string(),
+        linear_solver: "dense-nalgebra-lu".to_string(),
         factorizations: 1,
         jacobian_evaluations: 1,
         max_steps,
