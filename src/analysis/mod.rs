@@ -261,7 +261,11 @@ pub fn complex_modes(sys: &LinearSystem) -> Result<ComplexModes, AnalysisError> 
         }
     }
 
-    let sv = vectors.clone().singular_values();
+    // faer's SVD rather than nalgebra's: the same answer, far faster at 2n in the thousands.
+    let fv = faer::Mat::<Complex64>::from_fn(nn, nn, |i, j| vectors[(i, j)]);
+    let sv = fv
+        .singular_values()
+        .map_err(|e| AnalysisError::Eigen(format!("SVD of the eigenvectors: {e:?}")))?;
     let (smax, smin) = sv.iter().fold((0.0_f64, f64::INFINITY), |(hi, lo), &v| {
         (hi.max(v), lo.min(v))
     });

@@ -5,6 +5,7 @@
 use super::SolveError;
 use crate::analysis::{self, ComplexModes};
 use crate::system::LinearSystem;
+use faer::linalg::solvers::Solve;
 use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
 use schemars::JsonSchema;
@@ -58,7 +59,9 @@ const SAME_STEP_REL: f64 = 4.0 * f64::EPSILON;
 impl ExactSolution {
     /// Build the exact solution. Uses the matrix exponential when the eigenvector condition
     /// number exceeds `max_condition` (the modal coordinates c = V⁻¹ y0 then lose about
-    /// log10 κ digits), or when V cannot be factorized at all.
+    /// log10 κ digits), or when V cannot be factorized at all. The modal error is about
+    /// κ·ε relative, so `max_condition` ≈ 1e4 … 1e5 keeps the promised 1e-10; a defective
+    /// (critically damped) eigenvalue gives κ ≈ 1e8 and always takes the fallback then.
     pub fn new(
         sys: &LinearSystem,
         modes: &ComplexModes,
@@ -125,8 +128,13 @@ impl ExactSolution {
 
 impl Modal {
     fn new(modes: &ComplexModes, y0: &[f64]) -> Option<Modal> {
-        let b = DVector::from_iterator(y0.len(), y0.iter().map(|&v| Complex64::new(v, 0.0)));
-        let c = modes.vectors.clone().lu().solve(&b)?;
+        // V c = y0 by faer's partial-pivoting LU (fast at large 2n); a singular V shows up
+        // as non-finite c and sends the caller to the matrix exponential.
+        let nn = y0.len();
+        let v = faer::Mat::<Complex64>::from_fn(nn, nn, |i, j| modes.vectors[(i, j)]);
+        let mut rhs = faer::Mat::<Complex64>::from_fn(nn, 1, |i, _| Complex64::new(y0[i], 0.0));
+        v.partial_piv_lu().solve_in_place(rhs.as_mut());
+        let c: Vec<Complex64> = (0..nn).map(|i| rhs[(i, 0)]).collect();
         if c.iter().any(|z| !z.re.is_finite() || !z.im.is_finite()) {
             return None;
         }
