@@ -1,0 +1,59 @@
+# excavator-dyn on one host:  docker compose -f deploy/compose.yaml up -d --build
+#
+# The limits below are the same values as deploy/k8s/configmap.yaml (ci/validate-deploy.sh
+# fails when the two drift apart); the comments there say why each value was chosen.
+name: excavator-dyn
+
+services:
+  excavator-dyn:
+    build:
+      context: ..
+      dockerfile: Dockerfile
+    image: excavator-dyn:local
+    # ENTRYPOINT and CMD come from the image (serve --addr 0.0.0.0:8080).
+    ports:
+      - "8080:8080"
+    environment:
+      EXCAVATOR_DYN_LOG_FORMAT: "json"
+      EXCAVATOR_DYN_MAX_BODY_BYTES: "1048576"
+      EXCAVATOR_DYN_MAX_SAMPLES: "1000000"
+      EXCAVATOR_DYN_MAX_DOFS: "500"
+      EXCAVATOR_DYN_MAX_STEPS: "1000000"
+      EXCAVATOR_DYN_MAX_WALL_TIME_S: "60"
+      EXCAVATOR_DYN_MAX_CONCURRENT_RUNS: "2"
+      EXCAVATOR_DYN_DRAIN_TIMEOUT_S: "20"
+      # Off unless set. Not passed through as "${VAR:-}": clap takes an empty variable
+      # as an empty value, not as absent. To require a key, add e.g.
+      #   EXCAVATOR_DYN_API_KEY: "${EXCAVATOR_DYN_API_KEY:?set an API key}"
+      #   EXCAVATOR_DYN_CORS_ORIGIN: "https://dashboard.example"
+    # Liveness, as in the image's HEALTHCHECK: /readyz would read "unhealthy" during a
+    # normal drain.
+    healthcheck:
+      test: ["CMD", "curl", "--fail", "--silent", "--show-error", "--max-time", "2", "-o", "/dev/null", "http://127.0.0.1:8080/healthz"]
+      interval: 10s
+      timeout: 3s
+      retries: 3
+      start_period: 5s
+    # The service writes nothing to disk, so the root filesystem is read-only and there is
+    # no tmpfs.
+    read_only: true
+    user: "10001:10001"
+    cap_drop: [ALL]
+    security_opt:
+      - no-new-privileges:true
+    restart: unless-stopped
+    # Longer than EXCAVATOR_DYN_DRAIN_TIMEOUT_S (20 s): SIGTERM starts the drain, and
+    # Docker sends SIGKILL only after this grace.
+    stop_signal: SIGTERM
+    stop_grace_period: 30s
+    # Same sizing as the Kubernetes Deployment (see the comment there): a run takes a few
+    # ms of one core, a streamed 10^6-sample run stays under 64 MiB RSS.
+    deploy:
+      resources:
+        reservations:
+          cpus: "0.5"
+          memory: 64M
+        limits:
+          cpus: "2"
+          memory: 256M
+          pids: 256

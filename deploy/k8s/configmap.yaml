@@ -1,0 +1,31 @@
+# The service's limits, as the environment variables `excavator-dyn serve` reads (each is
+# also a flag: EXCAVATOR_DYN_MAX_SAMPLES is --max-samples). The Deployment takes them with
+# envFrom, and GET /v1/limits publishes what is in force. deploy/compose.yaml carries the
+# same values; ci/validate-deploy.sh checks both against a running binary.
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: excavator-dyn-limits
+  labels:
+    app.kubernetes.io/name: excavator-dyn
+    app.kubernetes.io/component: api
+data:
+  # 1 MiB: the default machine's request is a few KiB; a large matrices model (500 DOFs,
+  # three dense matrices as JSON) fits.
+  EXCAVATOR_DYN_MAX_BODY_BYTES: "1048576"
+  # 10^6 samples: the largest run measured to stream under 64 MiB RSS (README,
+  # performance), i.e. within the memory request.
+  EXCAVATOR_DYN_MAX_SAMPLES: "1000000"
+  # Dense eigen-analysis of the 2n state matrix grows as n^2 in memory: 500 DOFs keep one
+  # run well inside the 256 Mi container limit (the library default, 2000, does not).
+  EXCAVATOR_DYN_MAX_DOFS: "500"
+  EXCAVATOR_DYN_MAX_STEPS: "1000000"
+  # Shorter than the library default (120 s): one run should not hold a replica for long;
+  # longer studies go to the sweep Job, which has no HTTP client waiting.
+  EXCAVATOR_DYN_MAX_WALL_TIME_S: "60"
+  # Runs are CPU-bound on one core each: two per replica match the 2-CPU limit; more load
+  # is the HPA's to absorb by adding replicas.
+  EXCAVATOR_DYN_MAX_CONCURRENT_RUNS: "2"
+  # Must stay below the Deployment's terminationGracePeriodSeconds (30) minus its preStop
+  # sleep (5), or the kubelet kills runs the drain is still finishing.
+  EXCAVATOR_DYN_DRAIN_TIMEOUT_S: "20"
