@@ -22,10 +22,11 @@ services:
       EXCAVATOR_DYN_MAX_WALL_TIME_S: "60"
       EXCAVATOR_DYN_MAX_CONCURRENT_RUNS: "2"
       EXCAVATOR_DYN_DRAIN_TIMEOUT_S: "20"
-      # Off unless set. Not passed through as "${VAR:-}": clap takes an empty variable
-      # as an empty value, not as absent. To require a key, add e.g.
-      #   EXCAVATOR_DYN_API_KEY: "${EXCAVATOR_DYN_API_KEY:?set an API key}"
-      #   EXCAVATOR_DYN_CORS_ORIGIN: "https://dashboard.example"
+      EXCAVATOR_DYN_MAX_T_END_S: "3600"
+      # From the shell or an .env file beside this one, comma-separated; empty (the
+      # default here) means no API key and no CORS origin: the service drops empty entries.
+      EXCAVATOR_DYN_API_KEYS: "${EXCAVATOR_DYN_API_KEYS:-}"
+      EXCAVATOR_DYN_CORS_ORIGINS: "${EXCAVATOR_DYN_CORS_ORIGINS:-}"
     # Liveness, as in the image's HEALTHCHECK: /readyz would read "unhealthy" during a
     # normal drain.
     healthcheck:
@@ -42,8 +43,8 @@ services:
     security_opt:
       - no-new-privileges:true
     restart: unless-stopped
-    # Longer than EXCAVATOR_DYN_DRAIN_TIMEOUT_S (20 s): SIGTERM starts the drain, and
-    # Docker sends SIGKILL only after this grace.
+    # Longer than EXCAVATOR_DYN_DRAIN_TIMEOUT_S (20 s) + the service's 3 s to close
+    # aborted streams: SIGTERM starts the drain, Docker sends SIGKILL only after this.
     stop_signal: SIGTERM
     stop_grace_period: 30s
     # Same sizing as the Kubernetes Deployment (see the comment there): a run takes a few

@@ -20,12 +20,15 @@ data:
   # run well inside the 256 Mi container limit (the library default, 2000, does not).
   EXCAVATOR_DYN_MAX_DOFS: "500"
   EXCAVATOR_DYN_MAX_STEPS: "1000000"
+  # The library default, kept visible here; max_samples bounds the output anyway.
+  EXCAVATOR_DYN_MAX_T_END_S: "3600"
   # Shorter than the library default (120 s): one run should not hold a replica for long;
   # longer studies go to the sweep Job, which has no HTTP client waiting.
   EXCAVATOR_DYN_MAX_WALL_TIME_S: "60"
   # Runs are CPU-bound on one core each: two per replica match the 2-CPU limit; more load
   # is the HPA's to absorb by adding replicas.
   EXCAVATOR_DYN_MAX_CONCURRENT_RUNS: "2"
-  # Must stay below the Deployment's terminationGracePeriodSeconds (30) minus its preStop
-  # sleep (5), or the kubelet kills runs the drain is still finishing.
+  # On SIGTERM, how long runs in flight may go on. The Deployment's
+  # terminationGracePeriodSeconds (35) must exceed its preStop sleep (5) + this + 3 s, or
+  # the kubelet kills runs the drain is still finishing (ci/validate-deploy.sh checks).
   EXCAVATOR_DYN_DRAIN_TIMEOUT_S: "20"

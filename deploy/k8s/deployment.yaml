@@ -29,9 +29,10 @@ spec:
     spec:
       # The service calls no Kubernetes API.
       automountServiceAccountToken: false
-      # Longer than preStop (5 s) + EXCAVATOR_DYN_DRAIN_TIMEOUT_S (20 s in the ConfigMap),
-      # so runs in flight finish before SIGKILL.
-      terminationGracePeriodSeconds: 30
+      # Longer than the whole stop: preStop (5 s) + EXCAVATOR_DYN_DRAIN_TIMEOUT_S (20 s in
+      # the ConfigMap) + the service's 2 s for aborted streams to send their last event +
+      # 1 s runtime shutdown = 28 s; SIGKILL comes only after this.
+      terminationGracePeriodSeconds: 35
       securityContext:
         # uid/gid 10001 is the image's `excavator` user (Dockerfile).
         runAsNonRoot: true
@@ -61,13 +62,15 @@ spec:
           env:
             - name: EXCAVATOR_DYN_LOG_FORMAT
               value: json
-            # Optional: without the Secret the variable is unset and the API is open.
-            #   kubectl create secret generic excavator-dyn-api-key --from-literal=api-key=...
-            - name: EXCAVATOR_DYN_API_KEY
+            # Optional: without the Secret the variable is unset and /v1/* is open. With it,
+            # /v1/* wants `Authorization: Bearer <key>` (several keys: comma-separated, for
+            # rotation); /healthz, /readyz and /metrics stay open for the probes.
+            #   kubectl create secret generic excavator-dyn-api-keys --from-literal=keys=KEY
+            - name: EXCAVATOR_DYN_API_KEYS
               valueFrom:
                 secretKeyRef:
-                  name: excavator-dyn-api-key
-                  key: api-key
+                  name: excavator-dyn-api-keys
+                  key: keys
                   optional: true
           envFrom:
             - configMapRef:

@@ -56,7 +56,8 @@ spec:
                   fieldPath: metadata.annotations['batch.kubernetes.io/job-completion-index']
             - name: EXCAVATOR_DYN_LOG_FORMAT
               value: json
-          # Same limits as the service, so a case the API would refuse is refused here too.
+          # The service's limits, so that a case the API would refuse is refused here too
+          # (provided `sweep` reads the same EXCAVATOR_DYN_* variables as `serve`).
           envFrom:
             - configMapRef:
                 name: excavator-dyn-limits
