@@ -189,6 +189,15 @@ else
   exit 1
 fi
 
+if [[ "$as_user" == "uid/gid $uid" ]]; then
+  running_uid="$(awk '/^Uid:/ { print $2 }' "/proc/$server_pid/status" 2>/dev/null || true)"
+  if [[ "$running_uid" == "$uid" ]]; then
+    pass "the server runs as uid $uid"
+  else
+    flunk "the server runs as uid ${running_uid:-?} (want $uid)"
+  fi
+fi
+
 code="$(http_code "$base/healthz")"
 if [[ "$code" == 200 ]] && grep -q '"status":"ok"' "$tmp/body"; then
   pass "/healthz answers 200 {\"status\":\"ok\"}"
