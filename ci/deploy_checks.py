@@ -182,8 +182,9 @@ def check_pod_security(where: str, pod: dict, df: dict) -> None:
     check(pod.get("automountServiceAccountToken") is False, f"{where}: no service-account token")
     c = pod["containers"][0]
     check(c.get("image", "").split(":")[0] == "excavator-dyn", f"{where}: image excavator-dyn (set by kustomize `images`)")
-    check(any(e.get("configMapRef", {}).get("name") == "excavator-dyn-limits" for e in c.get("envFrom", [])),
-          f"{where}: limits from ConfigMap excavator-dyn-limits")
+    if where == "Deployment":
+        check(any(e.get("configMapRef", {}).get("name") == "excavator-dyn-limits" for e in c.get("envFrom", [])),
+              f"{where}: limits from ConfigMap excavator-dyn-limits")
     r = c.get("resources", {})
     check({"cpu", "memory"} <= set(r.get("requests", {})) and {"cpu", "memory"} <= set(r.get("limits", {})),
           f"{where}: CPU and memory requests and limits")
@@ -349,10 +350,15 @@ def cmd_sweep(base_path: str) -> None:
         done()
         return
     ok("sweep.json is JSON")
-    vary = sweep.get("vary", [])
-    pointers = [v.get("pointer") for v in vary]
-    check(pointers == ["/model/oil/temperature_c"], f"varies {pointers}")
-    values = vary[0].get("values", []) if vary else []
+    vary = sweep.get("vary", {})
+    check(list(vary) == ["/model/oil/temperature_c"], f"varies {list(vary)}")
+    spec = vary.get("/model/oil/temperature_c", {})
+    # A list, or {from, to, steps} with both ends included (src/sweep.rs).
+    if isinstance(spec, dict):
+        n = spec.get("steps", 0)
+        values = [spec["from"] + i * (spec["to"] - spec["from"]) / (n - 1) for i in range(n)] if n > 1 else []
+    else:
+        values = list(spec)
     check(bool(values) and min(values) == 60 and max(values) == 100 and {80, 90} <= set(values),
           f"temperatures {values}: 60..100 degC with the paper's 80 and 90")
     base = sweep.get("base")

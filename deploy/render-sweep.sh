@@ -37,16 +37,12 @@ base = json.loads(raw) if raw else (
     "PLACEHOLDER: the default machine's request (excavator-dyn example "
     "--temperature-c 80), filled in by deploy/render-sweep.sh once issue 2 lands"
 )
+# The sweep request of src/sweep.rs: `vary` maps a JSON pointer into `base` to its values.
+# The paper's study: E_u and eta of the oil from 60 to 100 degC (the range the default E_u
+# law is valid for) in 9 steps of 5 K, which include the paper's 80 and 90 degC.
 sweep = {
     "base": base,
-    # The paper's study: E_u and eta of the oil from 60 to 100 degC (the range the
-    # default E_u law is valid for), in 5 K steps; 80 and 90 are the paper's cases.
-    "vary": [
-        {
-            "pointer": "/model/oil/temperature_c",
-            "values": [60, 65, 70, 75, 80, 85, 90, 95, 100],
-        }
-    ],
+    "vary": {"/model/oil/temperature_c": {"from": 60, "to": 100, "steps": 9}},
 }
 text = json.dumps(sweep, indent=2, ensure_ascii=False)
 print("""\

@@ -14,20 +14,11 @@ data:
   sweep.json: |
     {
       "base": "PLACEHOLDER: the default machine's request (excavator-dyn example --temperature-c 80), filled in by deploy/render-sweep.sh once issue 2 lands",
-      "vary": [
-        {
-          "pointer": "/model/oil/temperature_c",
-          "values": [
-            60,
-            65,
-            70,
-            75,
-            80,
-            85,
-            90,
-            95,
-            100
-          ]
+      "vary": {
+        "/model/oil/temperature_c": {
+          "from": 60,
+          "to": 100,
+          "steps": 9
         }
-      ]
+      }
     }

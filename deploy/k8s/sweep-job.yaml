@@ -1,6 +1,7 @@
-# One sweep, split four ways: pod i runs `excavator-dyn sweep /config/sweep.json --shard i/4`
-# and writes its cases' results as NDJSON to stdout. Concatenating the four pods' logs (in
-# index order) gives the whole sweep:
+# One sweep, split four ways: pod i runs `excavator-dyn sweep /config/sweep.json --shard i/4`,
+# the cases k with k mod 4 = i, and writes NDJSON to stdout: a `sweep` header, one `case`
+# line per case (with its index and values) and a `sweep_summary`. The four pods' `case`
+# lines together are the whole sweep's:
 #
 #   for i in 0 1 2 3; do
 #     kubectl logs --tail=-1 \
@@ -54,15 +55,11 @@ spec:
               valueFrom:
                 fieldRef:
                   fieldPath: metadata.annotations['batch.kubernetes.io/job-completion-index']
-            - name: EXCAVATOR_DYN_LOG_FORMAT
-              value: json
-          # The service's limits, so that a case the API would refuse is refused here too
-          # (provided `sweep` reads the same EXCAVATOR_DYN_* variables as `serve`).
-          envFrom:
-            - configMapRef:
-                name: excavator-dyn-limits
-          # A shard runs its cases one after another on one core (README, performance: a
-          # few ms each, under 64 MiB streaming).
+          # No limits ConfigMap here: `sweep` checks its cases against the library's default
+          # limits (max_sweep_cases among them); the EXCAVATOR_DYN_* variables are `serve`'s.
+          # A shard runs its cases on one worker thread per CPU (the default of `--jobs`,
+          # which reads the container's CPU limit): one core, a few ms per case (README,
+          # performance), and well under 64 MiB.
           resources:
             requests:
               cpu: 500m
