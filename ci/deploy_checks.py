@@ -11,6 +11,8 @@ checks that the files agree with one another and with the running binary:
   logs FILE         check the server's stderr: JSON lines, and the fields that the limits
                     ConfigMap sets but /v1/limits does not publish
   sweep BASE|-      check the sweep ConfigMap (and its base against `excavator-dyn example`)
+  sweep-json OUT    write the ConfigMap's sweep.json to OUT
+  shards F0 F1 ...  check the Job's shards' stdout: every case exactly once
 
 Each check prints what it checked; a failure exits 1 with the reason.
 """
@@ -378,6 +380,34 @@ def cmd_sweep(base_path: str) -> None:
     done()
 
 
+def cmd_sweep_json(out: str) -> None:
+    """Write the sweep ConfigMap's sweep.json to OUT (what the Job mounts)."""
+    Path(out).write_text(k8s_docs()["ConfigMap/excavator-dyn-sweep"]["data"]["sweep.json"], encoding="utf-8")
+
+
+def cmd_shards(paths: list[str]) -> None:
+    """The Job's shards' stdout, in index order: together, every case exactly once."""
+    print(f"the sweep Job's {len(paths)} shards' outputs:")
+    indices: list[int] = []
+    total = None
+    for i, path in enumerate(paths):
+        lines = [ln for ln in Path(path).read_text(encoding="utf-8").splitlines() if ln.strip()]
+        try:
+            events = [json.loads(ln) for ln in lines]
+        except ValueError as e:
+            fail(f"shard {i}: every stdout line is JSON ({e})")
+            continue
+        kinds = [e.get("event") for e in events]
+        check(kinds[:1] == ["sweep"] and kinds[-1:] == ["sweep_summary"],
+              f"shard {i}: `sweep` header first, `sweep_summary` last ({len(events)} lines)")
+        if events and events[0].get("event") == "sweep":
+            total = events[0].get("total_cases", total)
+        indices += [e["index"] for e in events if e.get("event") in ("case", "error") and "index" in e]
+    check(total is not None and sorted(indices) == list(range(total)),
+          f"case indices {sorted(indices)} are 0..{(total or 0) - 1}, each once")
+    done()
+
+
 def main(argv: list[str]) -> None:
     cmds = {
         "static": lambda: cmd_static(),
@@ -386,6 +416,8 @@ def main(argv: list[str]) -> None:
         "limits": lambda: cmd_limits(argv[2]),
         "logs": lambda: cmd_logs(argv[2]),
         "sweep": lambda: cmd_sweep(argv[2]),
+        "sweep-json": lambda: cmd_sweep_json(argv[2]),
+        "shards": lambda: cmd_shards(argv[2:]),
     }
     if len(argv) < 2 or argv[1] not in cmds:
         print(__doc__, file=sys.stderr)

@@ -129,11 +129,37 @@ install -m 0755 "$bin" "$tmp/bin/excavator-dyn"
 chmod 0755 "$tmp" "$tmp/bin"
 exe="$tmp/bin/excavator-dyn"
 
+# How the pods start a process: a clean environment, HOME of the image's user, and as
+# uid/gid 10001 with no groups and no new privileges when this script runs as root.
+as_root_user=()
+if [[ "$(id -u)" == 0 ]] && command -v setpriv >/dev/null 2>&1; then
+  as_root_user=(setpriv --reuid "$uid" --regid "$uid" --clear-groups --no-new-privs)
+fi
+job_launcher=("${as_root_user[@]}" env -i PATH=/usr/local/bin:/usr/bin:/bin HOME=/nonexistent
+  EXCAVATOR_DYN_LOG_FORMAT=json)
+
 step "sweep ConfigMap"
 if "$exe" example --temperature-c 80 >"$tmp/example.json" 2>"$tmp/example.err"; then
   run_check "deploy/render-sweep.sh --check (base = excavator-dyn example)" \
     env EXCAVATOR_DYN_BIN="$exe" deploy/render-sweep.sh --check
   run_check "ci/deploy_checks.py sweep" "$py" ci/deploy_checks.py sweep "$tmp/example.json"
+  # The Job's four pods, one after another: the same argv against the same file.
+  "$py" ci/deploy_checks.py sweep-json "$tmp/sweep.json"
+  chmod 0644 "$tmp/sweep.json"
+  n="$("$py" -c 'import sys, yaml; print(next(d for d in yaml.safe_load_all(open(sys.argv[1])))["spec"]["completions"])' deploy/k8s/sweep-job.yaml)"
+  shard_out=()
+  for ((i = 0; i < n; i++)); do
+    shard_status=0
+    (cd / && exec "${job_launcher[@]}" "$exe" sweep "$tmp/sweep.json" --shard "$i/$n") \
+      >"$tmp/shard-$i.ndjson" 2>"$tmp/shard-$i.err" || shard_status=$?
+    if ((shard_status == 0)); then
+      pass "sweep --shard $i/$n exits 0"
+    else
+      flunk "sweep --shard $i/$n exits $shard_status: $(head -c 300 "$tmp/shard-$i.err")"
+    fi
+    shard_out+=("$tmp/shard-$i.ndjson")
+  done
+  run_check "the shards' outputs cover the sweep" "$py" ci/deploy_checks.py shards "${shard_out[@]}"
 else
   echo "  (excavator-dyn example fails, so the base stays a placeholder: $(head -c 200 "$tmp/example.err" | tr '\n' ' '))"
   run_check "ci/deploy_checks.py sweep (placeholder base)" "$py" ci/deploy_checks.py sweep -
