@@ -5,6 +5,7 @@
 use super::SolveError;
 use crate::analysis::{self, ComplexModes};
 use crate::system::LinearSystem;
+use faer::linalg::solvers::Solve;
 use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
 use schemars::JsonSchema;
@@ -48,15 +49,19 @@ pub struct ExactSolution {
     eval: Evaluation,
 }
 
-/// Two increments closer than this (relative) share one e^{A Δt}. Sample times k·Δt differ
-/// from their neighbours by Δt up to a few ulps; the state error of using the cached
-/// exponential is then |ẏ|·8ε·Δt per sample, far below the 1e-10 the method promises.
-const SAME_STEP_REL: f64 = 8.0 * f64::EPSILON;
+/// Two increments closer than this share one e^{A Δt}: SAME_STEP_REL · (|Δt| + |t|). A time t
+/// is itself only known to an ulp of t, so sample times k·Δt differ from their neighbours
+/// by Δt ± a few ulp(t), far more than ulp(Δt). Reusing the cached exponential shifts the
+/// state by at most that much in time (|ẏ|·4ε·|t|); the shift does not accumulate because
+/// the state is re-anchored at the requested t each time and Σ (Δt_cached − Δt_k) telescopes.
+const SAME_STEP_REL: f64 = 4.0 * f64::EPSILON;
 
 impl ExactSolution {
     /// Build the exact solution. Uses the matrix exponential when the eigenvector condition
     /// number exceeds `max_condition` (the modal coordinates c = V⁻¹ y0 then lose about
-    /// log10 κ digits), or when V cannot be factorized at all.
+    /// log10 κ digits), or when V cannot be factorized at all. The modal error is about
+    /// κ·ε relative, so `max_condition` ≈ 1e4 … 1e5 keeps the promised 1e-10; a defective
+    /// (critically damped) eigenvalue gives κ ≈ 1e8 and always takes the fallback then.
     pub fn new(
         sys: &LinearSystem,
         modes: &ComplexModes,
@@ -123,8 +128,13 @@ impl ExactSolution {
 
 impl Modal {
     fn new(modes: &ComplexModes, y0: &[f64]) -> Option<Modal> {
-        let b = DVector::from_iterator(y0.len(), y0.iter().map(|&v| Complex64::new(v, 0.0)));
-        let c = modes.vectors.clone().lu().solve(&b)?;
+        // V c = y0 by faer's partial-pivoting LU (fast at large 2n); a singular V shows up
+        // as non-finite c and sends the caller to the matrix exponential.
+        let nn = y0.len();
+        let v = faer::Mat::<Complex64>::from_fn(nn, nn, |i, j| modes.vectors[(i, j)]);
+        let mut rhs = faer::Mat::<Complex64>::from_fn(nn, 1, |i, _| Complex64::new(y0[i], 0.0));
+        v.partial_piv_lu().solve_in_place(rhs.as_mut());
+        let c: Vec<Complex64> = (0..nn).map(|i| rhs[(i, 0)]).collect();
         if c.iter().any(|z| !z.re.is_finite() || !z.im.is_finite()) {
             return None;
         }
@@ -161,7 +171,9 @@ impl Exponential {
                     y_last
                 } else {
                     let step = match self.step.take() {
-                        Some((h, e)) if (dt - h).abs() <= SAME_STEP_REL * h.abs() => (h, e),
+                        Some((h, e)) if (dt - h).abs() <= SAME_STEP_REL * (h.abs() + t.abs()) => {
+                            (h, e)
+                        }
                         _ => (dt, (&self.a * dt).exp()),
                     };
                     let y = &step.1 * y_last;
