@@ -198,6 +198,10 @@ pub struct StabilitySummary {
     /// R_far,min / R_far,static: 1 untouched, 0 lift-off, < 0 outside the linear range.
     pub margin: f64,
     pub lift_off: bool,
+    /// The response is linear in the initial state: scaling the disturbance by this factor
+    /// brings the far-track minimum exactly to zero (R_static / (R_static − R_min); null
+    /// when the far track never unloads). Below 1: the run's disturbance lifts the track.
+    pub lift_off_scale: Option<f64>,
     pub static_stability_ratio: f64,
 }
 

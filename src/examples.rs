@@ -35,12 +35,3 @@ pub fn by_name(name: &str) -> Option<RunRequest> {
         _ => None,
     }
 }
-
-/// An embedded example by name.
-pub fn by_name(name: &str) -> Option<RunRequest> {
-    match name {
-        "excavator-16t-80c" => Some(default_request(80.0)),
-        "excavator-16t-90c" => Some(default_request(90.0)),
-        _ => None,
-    }
-}

@@ -195,10 +195,13 @@ pub fn parse_csv(text: &str) -> Result<Series, InputError> {
 fn check_series(s: Series, at: &str) -> Result<Series, InputError> {
     let mut bad = Vec::new();
     if s.t.len() < 2 {
-        bad.push(Violation::new(format!("{at}/t"), "needs at least two samples"));
+        bad.push(Violation::new(
+            format!("{at}/t"),
+            "needs at least two samples",
+        ));
     }
     for (i, w) in s.t.windows(2).enumerate() {
-        if !(w[1] > w[0]) {
+        if w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater) {
             bad.push(Violation::new(
                 format!("{at}/{}/t", i + 1),
                 format!(
@@ -212,14 +215,20 @@ fn check_series(s: Series, at: &str) -> Result<Series, InputError> {
         }
     }
     if let Some(i) = s.t.iter().position(|v| !v.is_finite()) {
-        bad.push(Violation::new(format!("{at}/{i}/t"), format!("row {i}, column t: not finite")));
+        bad.push(Violation::new(
+            format!("{at}/{i}/t"),
+            format!("row {i}, column t: not finite"),
+        ));
     }
     for (name, col) in &s.channels {
         let p = pointer_token(name);
         if !CHANNELS.contains(&name.as_str()) {
             bad.push(Violation::new(
                 format!("{at}/{p}"),
-                format!("unknown channel {name:?}; known: t, {}", CHANNELS.join(", ")),
+                format!(
+                    "unknown channel {name:?}; known: t, {}",
+                    CHANNELS.join(", ")
+                ),
             ));
             continue;
         }
@@ -276,7 +285,14 @@ impl PreparedMeasurement {
                 ))
             }
         };
-        Self::new(series, req.model, req.machine, req.sensor, req.simulate, limits)
+        Self::new(
+            series,
+            req.model,
+            req.machine,
+            req.sensor,
+            req.simulate,
+            limits,
+        )
     }
 
     /// Validate the data against the machine.
@@ -314,7 +330,10 @@ impl PreparedMeasurement {
             })?,
             (None, None) => crate::examples::default_request(80.0),
             (Some(_), Some(_)) => {
-                return Err(violation("/machine".into(), "give `model` or `machine`, not both"))
+                return Err(violation(
+                    "/machine".into(),
+                    "give `model` or `machine`, not both",
+                ))
             }
         };
         let model = match &request.model {
@@ -474,7 +493,10 @@ impl PreparedMeasurement {
     }
 
     /// Stream the reconstruction: header, one sample per row, summary.
-    pub fn run(&self, sink: &mut dyn FnMut(MeasureEvent) -> ControlFlow<()>) -> crate::pipeline::Outcome {
+    pub fn run(
+        &self,
+        sink: &mut dyn FnMut(MeasureEvent) -> ControlFlow<()>,
+    ) -> crate::pipeline::Outcome {
         use crate::pipeline::Outcome;
         let names = self.coordinates();
         let header = MeasurementHeader {
@@ -499,7 +521,12 @@ impl PreparedMeasurement {
         }
         let coordinates: BTreeMap<String, MeasuredCoordinate> = columns
             .iter()
-            .map(|(k, v)| (k.clone(), indicators(&self.series.t, v, self.request.damping_threshold)))
+            .map(|(k, v)| {
+                (
+                    k.clone(),
+                    indicators(&self.series.t, v, self.request.damping_threshold),
+                )
+            })
             .collect();
         let comparison = if self.simulate {
             match self.simulate_summary() {
@@ -544,13 +571,18 @@ fn compare(
 ) -> Comparison {
     let mut ratios = BTreeMap::new();
     for (name, m) in measured {
-        let Some(s) = simulated.get(name) else { continue };
+        let Some(s) = simulated.get(name) else {
+            continue;
+        };
         let mut r = BTreeMap::new();
         if let (Some(a), Some(b)) = (m.period_s, s.period_s) {
             r.insert("period_s".to_string(), a / b);
         }
         if s.damping_time_s > 0.0 {
-            r.insert("damping_time_s".to_string(), m.damping_time_s / s.damping_time_s);
+            r.insert(
+                "damping_time_s".to_string(),
+                m.damping_time_s / s.damping_time_s,
+            );
         }
         if s.peak > 0.0 {
             r.insert("peak".to_string(), m.peak / s.peak);
@@ -642,7 +674,10 @@ mod tests {
         let (zeta, wn) = (0.05f64, 2.0 * std::f64::consts::PI * 2.0);
         let wd = wn * (1.0 - zeta * zeta).sqrt();
         let t: Vec<f64> = (0..5000).map(|k| k as f64 * 1e-3).collect();
-        let q: Vec<f64> = t.iter().map(|&t| (-zeta * wn * t).exp() * (wd * t).cos()).collect();
+        let q: Vec<f64> = t
+            .iter()
+            .map(|&t| (-zeta * wn * t).exp() * (wd * t).cos())
+            .collect();
         let m = indicators(&t, &q, 0.05);
         let z = m.damping_ratio.unwrap();
         assert!((z - zeta).abs() / zeta < 0.03, "ζ = {z}");

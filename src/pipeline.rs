@@ -19,7 +19,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Eigenvector condition number above which the exact solution uses the matrix exponential.
-pub const MAX_EIGENVECTOR_CONDITION: f64 = 1e8;
+pub const MAX_EIGENVECTOR_CONDITION: f64 = 1e5;
 
 /// A validated, assembled run, ready to stream.
 #[derive(Debug, Clone)]

@@ -427,12 +427,15 @@ fn non_finite_numbers_are_rejected() {
         ),
         "{v:?}"
     );
-    // JSON cannot carry NaN; an out-of-range literal is a malformed document.
+    // JSON cannot carry NaN; an out-of-range literal is a value error at its field.
     let text = examples::EXCAVATOR_16T_JSON.replacen("\"mass_kg\": 5200", "\"mass_kg\": 1e400", 1);
-    assert!(matches!(
-        RunRequest::parse(text.as_bytes()),
-        Err(InputError::Malformed { .. })
-    ));
+    match RunRequest::parse(text.as_bytes()) {
+        Err(InputError::Schema(v)) => {
+            assert_eq!(v[0].pointer, "/model/members/0/mass_kg", "{v:?}");
+            assert!(v[0].detail.contains("number out of range"), "{v:?}");
+        }
+        other => panic!("expected a schema error, got {other:?}"),
+    }
 }
 
 #[test]

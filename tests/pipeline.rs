@@ -130,7 +130,7 @@ fn matrices_validation_names_pointer_and_reason() {
         ),
         (
             r#"{"model":{"kind":"matrices","coordinates":["a"],"M":[[1]],"F":[[0]],"K":[[1]],"extra":1}}"#,
-            "/model",
+            "/model/extra",
             "unknown field `extra`",
         ),
         (

@@ -218,6 +218,43 @@ pub fn state_matrix(sys: &LinearSystem) -> Result<DMatrix<f64>, AnalysisError> {
     Ok(a)
 }
 
+/// Eigen-decomposition of the state matrix one coupled block at a time: where M, F and K
+/// are block-diagonal (the excavator's slew coordinate), each block's modes are computed on
+/// its own, so a mode of one block has exact zeros in every other block instead of
+/// round-off (which would otherwise show as a spurious response of an unexcited
+/// coordinate), and the cost falls from (2n)³ to Σ (2n_b)³.
+fn block_eigen(
+    a: &DMatrix<f64>,
+    blocks: &[Vec<usize>],
+    n: usize,
+) -> Result<(Vec<Complex64>, DMatrix<Complex64>), AnalysisError> {
+    let nn = 2 * n;
+    let mut vals = Vec::with_capacity(nn);
+    let mut vecs = DMatrix::<Complex64>::zeros(nn, nn);
+    for block in blocks {
+        // State indices of the block: its displacements, then its velocities.
+        let idx: Vec<usize> = block
+            .iter()
+            .copied()
+            .chain(block.iter().map(|i| n + i))
+            .collect();
+        let m = idx.len();
+        let sub = faer::Mat::<f64>::from_fn(m, m, |i, j| a[(idx[i], idx[j])]);
+        let eig = sub
+            .eigen()
+            .map_err(|e| AnalysisError::Eigen(format!("{e:?}")))?;
+        let (u, s) = (eig.U(), eig.S().column_vector());
+        for j in 0..m {
+            let col = vals.len();
+            vals.push(s[j]);
+            for (i, &row) in idx.iter().enumerate() {
+                vecs[(row, col)] = u[(i, j)];
+            }
+        }
+    }
+    Ok((vals, vecs))
+}
+
 /// Complex modes of the first-order state matrix.
 ///
 /// Classification tolerances (documented because they decide what a user is told):
@@ -231,14 +268,7 @@ pub fn complex_modes(sys: &LinearSystem) -> Result<ComplexModes, AnalysisError> 
     let n = sys.dofs();
     let a = state_matrix(sys)?;
     let nn = 2 * n;
-    let fa = faer::Mat::<f64>::from_fn(nn, nn, |i, j| a[(i, j)]);
-    let eig = fa
-        .eigen()
-        .map_err(|e| AnalysisError::Eigen(format!("{e:?}")))?;
-    let u = eig.U();
-    let s = eig.S().column_vector();
-
-    let raw_vals: Vec<Complex64> = (0..nn).map(|j| s[j]).collect();
+    let (raw_vals, u) = block_eigen(&a, &sys.blocks(), n)?;
     if raw_vals
         .iter()
         .any(|v| !v.re.is_finite() || !v.im.is_finite())

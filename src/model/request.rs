@@ -286,8 +286,23 @@ pub fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
 /// Parse a value of any request type from bytes, with pointers on shape errors.
 pub fn parse_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, InputError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
-    let value: T = serde_path_to_error::deserialize(&mut de)
-        .map_err(|e| shape_error::<serde_json::Error>(e, std::marker::PhantomData))?;
+    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let shape = shape_error::<serde_json::Error>(e, std::marker::PhantomData);
+        // A shape error can surface before the parser reaches a syntax error further on
+        // (a truncated body whose first complete value is merely incomplete): a document
+        // that is not JSON at all is reported as such (400), whatever its shape.
+        match (
+            &shape,
+            serde_json::from_slice::<serde::de::IgnoredAny>(bytes),
+        ) {
+            (InputError::Schema(_), Err(syntax)) if !syntax.is_data() => InputError::Malformed {
+                line: syntax.line(),
+                column: syntax.column(),
+                message: strip_position(&syntax.to_string()),
+            },
+            _ => shape,
+        }
+    })?;
     de.end().map_err(|e| InputError::Malformed {
         line: e.line(),
         column: e.column(),

@@ -277,6 +277,8 @@ impl Indicators {
                     near_track_max_n: s.near_max,
                     margin: s.far_min / far_static,
                     lift_off: s.far_min <= 0.0,
+                    lift_off_scale: (s.far_min < far_static && far_static > 0.0)
+                        .then(|| far_static / (far_static - s.far_min)),
                     static_stability_ratio: m.statics.stability_ratio,
                 };
                 let pressures = m
