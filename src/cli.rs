@@ -57,6 +57,24 @@ pub enum Command {
         #[arg(long)]
         jobs: Option<usize>,
     },
+    /// Reconstruct θ from a measured run (paper §4.2): CSV (header row, time first) or a JSON
+    /// series {"t": [...], "c1": [...], ...}; NDJSON `measurement`, `sample` × N, `summary`.
+    Measure {
+        /// Measurement file (.csv or .json), or - for standard input.
+        file: String,
+        /// The machine: a run request or an excavator model JSON (default: the embedded one).
+        #[arg(long)]
+        model: Option<String>,
+        /// a1: sensor position along the footprint [m] (eq. 20; default 0).
+        #[arg(long)]
+        sensor_a1: Option<f64>,
+        /// L: track footprint length [m] (default: the machine's bearing length).
+        #[arg(long)]
+        footprint_length: Option<f64>,
+        /// Also simulate the same machine and pose and report measured/simulated ratios.
+        #[arg(long)]
+        simulate: bool,
+    },
     /// Print the run request of the embedded 16 t machine.
     Example {
         /// Oil temperature [°C] (the paper's cases: 80 and 90).
@@ -119,6 +137,59 @@ fn ndjson_writer<T: serde::Serialize>() -> impl FnMut(&T) -> ControlFlow<()> {
 fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
     let mut write = ndjson_writer::<Event>();
     move |ev: Event| write(&ev)
+}
+
+/// Build a measurement from the CLI's pieces; refusals print the problem document.
+fn measure_request(
+    file: &str,
+    model: Option<&str>,
+    a1: Option<f64>,
+    footprint: Option<f64>,
+    simulate: bool,
+) -> Result<crate::measure::PreparedMeasurement, ExitCode> {
+    use crate::measure::{parse_csv, PreparedMeasurement, SensorGeometry, Series};
+    let fail = |e: InputError| {
+        print_problem(&e);
+        ExitCode::from(2)
+    };
+    let bytes = read_input(file).map_err(|e| {
+        eprintln!("excavator-dyn: {e}");
+        ExitCode::from(2)
+    })?;
+    let text = String::from_utf8_lossy(&bytes);
+    let series = if text.trim_start().starts_with('{') {
+        let mut cols: std::collections::BTreeMap<String, Vec<f64>> =
+            crate::model::request::parse_json(&bytes).map_err(fail)?;
+        let t = cols.remove("t").ok_or_else(|| {
+            fail(InputError::Invalid(vec![crate::error::Violation::new(
+                "/t",
+                "a time column `t` [s] is required",
+            )]))
+        })?;
+        crate::measure::check_series(Series { t, channels: cols }, "").map_err(fail)?
+    } else {
+        parse_csv(&text).map_err(fail)?
+    };
+    let model = match model {
+        None => None,
+        Some(path) => {
+            let bytes = read_input(path).map_err(|e| {
+                eprintln!("excavator-dyn: {e}");
+                ExitCode::from(2)
+            })?;
+            // A whole run request, or just its model.
+            match RunRequest::parse(&bytes) {
+                Ok(r) => Some(r.model),
+                Err(_) => Some(crate::model::request::parse_json(&bytes).map_err(fail)?),
+            }
+        }
+    };
+    let sensor = SensorGeometry {
+        a1_m: a1.unwrap_or(0.0),
+        footprint_length_m: footprint,
+    };
+    PreparedMeasurement::new(series, model, None, sensor, simulate, &Limits::default())
+        .map_err(fail)
 }
 
 fn exit_for(outcome: Outcome) -> ExitCode {
@@ -191,6 +262,25 @@ pub fn main_with(cli: Cli) -> ExitCode {
                 _ => ExitCode::from(1),
             }
         }
+        Command::Measure {
+            file,
+            model,
+            sensor_a1,
+            footprint_length,
+            simulate,
+        } => match measure_request(
+            &file,
+            model.as_deref(),
+            sensor_a1,
+            footprint_length,
+            simulate,
+        ) {
+            Ok(m) => {
+                let mut write = ndjson_writer();
+                exit_for(m.run(&mut |ev| write(&ev)))
+            }
+            Err(code) => code,
+        },
         Command::Example {
             temperature_c,
             name,

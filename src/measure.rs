@@ -192,7 +192,7 @@ pub fn parse_csv(text: &str) -> Result<Series, InputError> {
     check_series(Series { t, channels }, "/csv")
 }
 
-fn check_series(s: Series, at: &str) -> Result<Series, InputError> {
+pub fn check_series(s: Series, at: &str) -> Result<Series, InputError> {
     let mut bad = Vec::new();
     if s.t.len() < 2 {
         bad.push(Violation::new(
@@ -600,7 +600,10 @@ pub fn indicators(t: &[f64], q: &[f64], threshold: f64) -> MeasuredCoordinate {
     let tail = &q[n - (n / 5).max(1)..];
     let rest = tail.iter().sum::<f64>() / tail.len() as f64;
     let x: Vec<f64> = q.iter().map(|v| v - rest).collect();
-    let acc = crate::report::signal_indicators(t, &x, threshold);
+    // Noise estimate: the spread of the record's last fifth about its mean (the motion has
+    // died out there); crossings need to clear three of those.
+    let noise = (tail.iter().map(|v| (v - rest).powi(2)).sum::<f64>() / tail.len() as f64).sqrt();
+    let acc = crate::report::signal_indicators(t, &x, threshold, 3.0 * noise);
     // Local maxima of x above the noise (10 % of the peak), up to the damping time.
     let floor = 0.1 * acc.peak;
     let mut peaks = Vec::new();

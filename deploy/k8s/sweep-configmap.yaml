@@ -13,7 +13,302 @@ metadata:
 data:
   sweep.json: |
     {
-      "base": "PLACEHOLDER: the default machine's request (excavator-dyn example --temperature-c 80), filled in by deploy/render-sweep.sh once issue 2 lands",
+      "base": {
+        "model": {
+          "kind": "excavator",
+          "members": [
+            {
+              "s_m": [
+                0.0,
+                0.47
+              ],
+              "t_m": [
+                0.0,
+                0.0
+              ],
+              "mass_kg": 5200.0,
+              "j_y_kg_m2": 4200.0
+            },
+            {
+              "s_m": [
+                0.2,
+                0.88
+              ],
+              "t_m": [
+                -0.92,
+                0.58
+              ],
+              "mass_kg": 7750.0,
+              "j_y_kg_m2": 10500.0,
+              "j_z_kg_m2": 12500.0
+            },
+            {
+              "s_m": [
+                5.1,
+                0.0
+              ],
+              "t_m": [
+                2.3,
+                0.35
+              ],
+              "mass_kg": 1700.0,
+              "j_y_kg_m2": 3700.0,
+              "j_z_kg_m2": 3700.0
+            },
+            {
+              "s_m": [
+                2.6,
+                0.0
+              ],
+              "t_m": [
+                0.8,
+                0.15
+              ],
+              "mass_kg": 810.0,
+              "j_y_kg_m2": 650.0,
+              "j_z_kg_m2": 650.0
+            },
+            {
+              "s_m": [
+                1.34,
+                0.0
+              ],
+              "t_m": [
+                0.6,
+                0.25
+              ],
+              "mass_kg": 540.0,
+              "j_y_kg_m2": 150.0,
+              "j_z_kg_m2": 150.0
+            }
+          ],
+          "cylinders": {
+            "boom": {
+              "bore_m": 0.11,
+              "rod_m": 0.075,
+              "c_min_m": 1.62,
+              "c_max_m": 2.813,
+              "count": 2,
+              "mass_kg": 0.0,
+              "dead_volume_head_m3": 0.0006,
+              "dead_volume_rod_m3": 0.0005,
+              "piston_length_m": 0.07,
+              "clearance_m": 0.00021,
+              "clearance_reading": "diametral",
+              "attachment": {
+                "pins": {
+                  "base": {
+                    "member": "L2",
+                    "at_m": [
+                      0.241,
+                      0.13
+                    ]
+                  },
+                  "rod": {
+                    "member": "L3",
+                    "at_m": [
+                      2.2,
+                      -0.089
+                    ]
+                  }
+                }
+              }
+            },
+            "stick": {
+              "bore_m": 0.12,
+              "rod_m": 0.085,
+              "c_min_m": 1.97,
+              "c_max_m": 3.301,
+              "count": 1,
+              "mass_kg": 0.0,
+              "dead_volume_head_m3": 0.0018,
+              "dead_volume_rod_m3": 0.0016,
+              "piston_length_m": 0.075,
+              "clearance_m": 0.00021,
+              "clearance_reading": "diametral",
+              "attachment": {
+                "pins": {
+                  "base": {
+                    "member": "L3",
+                    "at_m": [
+                      2.5,
+                      0.8
+                    ]
+                  },
+                  "rod": {
+                    "member": "L4",
+                    "at_m": [
+                      -0.65,
+                      0.45
+                    ]
+                  }
+                }
+              }
+            },
+            "bucket": {
+              "bore_m": 0.1,
+              "rod_m": 0.07,
+              "c_min_m": 1.452,
+              "c_max_m": 2.5,
+              "count": 1,
+              "mass_kg": 0.0,
+              "dead_volume_head_m3": 0.0015,
+              "dead_volume_rod_m3": 0.0013,
+              "piston_length_m": 0.065,
+              "clearance_m": 0.00021,
+              "clearance_reading": "diametral",
+              "attachment": {
+                "four_bar": {
+                  "base": {
+                    "member": "L4",
+                    "at_m": [
+                      0.334,
+                      0.534
+                    ]
+                  },
+                  "guide_pivot": {
+                    "member": "L4",
+                    "at_m": [
+                      2.253,
+                      0.095
+                    ]
+                  },
+                  "guide_link_m": 0.589,
+                  "connecting_link_m": 0.53,
+                  "bucket_pin": {
+                    "member": "L5",
+                    "at_m": [
+                      -0.404,
+                      0.058
+                    ]
+                  },
+                  "j_side": "left"
+                }
+              }
+            }
+          },
+          "slew": {
+            "displacement_m3_per_rad": 0.001906,
+            "duct_volume_m3": 0.002,
+            "damping_nms_per_rad": 20000.0
+          },
+          "support": {
+            "gauge_m": 1.99,
+            "shoe_width_m": 0.5,
+            "bearing_length_m": 3.16,
+            "centre_height_m": 0.5,
+            "reaction_modulus_n_per_m3": 550000000.0,
+            "damping_modulus_s": 0.005,
+            "footprint": "per_track",
+            "tipping_line_x_m": 1.245
+          },
+          "oil": {
+            "grade": "VG46",
+            "temperature_c": 80.0
+          },
+          "pose_deg": {
+            "theta3": 35.0,
+            "theta4": 0.0,
+            "theta5": -120.0
+          },
+          "kinetic_energy": "rigid_body",
+          "provenance": {
+            "/cylinders/boom/attachment/pins/base": "[EST] on L2 at O3 + (0.041, −0.750) = (0.241, 0.130) from O2",
+            "/cylinders/boom/attachment/pins/rod": "[EST] gives c3 = 2.654 m at the pose (87 % of stroke)",
+            "/cylinders/boom/bore_m": "[PUB] Cat 315C boom cylinder bore 110 mm",
+            "/cylinders/boom/c_max_m": "[DER] c_min + published stroke 1 193 mm",
+            "/cylinders/boom/c_min_m": "[EST] retracted length; c_max − c_min = 1 193 mm, the published stroke [PUB]",
+            "/cylinders/boom/clearance_m": "[CAL] 0.21 mm diametral clearance in eq. 16: makes the boom oscillation decay to 5 % of its peak in ≈ 4 s at 80 °C, the paper's damping time (damping ∝ clearance⁻³)",
+            "/cylinders/boom/clearance_reading": "[EST] eq. 16's D − d read as diametral (a radial reading gives 8× the damping)",
+            "/cylinders/boom/count": "[PUB] two boom cylinders",
+            "/cylinders/boom/dead_volume_head_m3": "[EST] head chamber end volume and hoses",
+            "/cylinders/boom/dead_volume_rod_m3": "[EST]",
+            "/cylinders/boom/mass_kg": "[DER] 0: the 136 kg per cylinder is already split between L2 and L3 (MODEL.md §2, no double counting)",
+            "/cylinders/boom/piston_length_m": "[EST]",
+            "/cylinders/boom/rod_m": "[EST]",
+            "/cylinders/bucket/attachment": "[EST] four-bar linkage giving c5 = 2.109 m at the pose; J on the outer (+z, left of G→K) side",
+            "/cylinders/bucket/bore_m": "[PUB] Cat 315C bucket cylinder bore 100 mm",
+            "/cylinders/bucket/c_max_m": "[DER] c_min + published stroke 1 048 mm",
+            "/cylinders/bucket/c_min_m": "[EST] retracted length",
+            "/cylinders/bucket/clearance_m": "[CAL] 0.21 mm diametral, same calibration as the boom",
+            "/cylinders/bucket/clearance_reading": "[EST] diametral",
+            "/cylinders/bucket/count": "[PUB]",
+            "/cylinders/bucket/dead_volume_head_m3": "[EST]",
+            "/cylinders/bucket/dead_volume_rod_m3": "[EST]",
+            "/cylinders/bucket/mass_kg": "[DER] 0: the 124 kg cylinder is in the member masses",
+            "/cylinders/bucket/piston_length_m": "[EST]",
+            "/cylinders/bucket/rod_m": "[EST]",
+            "/cylinders/stick/attachment": "[EST] pins giving c4 = 1.981 m at the pose",
+            "/cylinders/stick/bore_m": "[PUB] Cat 315C stick cylinder bore 120 mm",
+            "/cylinders/stick/c_max_m": "[DER] c_min + published stroke 1 331 mm",
+            "/cylinders/stick/c_min_m": "[EST] retracted length",
+            "/cylinders/stick/clearance_m": "[CAL] 0.21 mm diametral, same calibration as the boom",
+            "/cylinders/stick/clearance_reading": "[EST] diametral",
+            "/cylinders/stick/count": "[PUB]",
+            "/cylinders/stick/dead_volume_head_m3": "[EST] keeps eq. 12 finite: c4 = 1.981 m is at 1 % of stroke",
+            "/cylinders/stick/dead_volume_rod_m3": "[EST]",
+            "/cylinders/stick/mass_kg": "[DER] 0: the 217 kg cylinder is in the member masses",
+            "/cylinders/stick/piston_length_m": "[EST]",
+            "/cylinders/stick/rod_m": "[EST]",
+            "/kinetic_energy": "[EST] rigid-body form, MODEL.md §2 (DEFAULT-MACHINE.md §5.1)",
+            "/members/0/j_y_kg_m2": "[EST] undercarriage about its longitudinal axis",
+            "/members/0/mass_kg": "[DER] Cat 320D undercarriage 6 720 kg × 16 090/20 730 = 5 215 kg, rounded so the five members sum to the paper's 16 000 kg",
+            "/members/0/s_m": "[EST] L1 mass centre to the slew-bearing centre O2, 0.47 m up",
+            "/members/0/t_m": "[EST] origin O is the L1 mass centre (MODEL.md §1)",
+            "/members/1/j_y_kg_m2": "[EST]",
+            "/members/1/j_z_kg_m2": "[EST]",
+            "/members/1/mass_kg": "[DER] Cat 320D upper structure 4 835 + counterweight 2 880 kg (scaled × 0.776) with the boom-cylinder halves, rounded to sum 16 000 kg",
+            "/members/1/s_m": "[EST] O2 to the boom foot pin O3",
+            "/members/1/t_m": "[EST] behind the slew axis: counterweight",
+            "/members/2/j_y_kg_m2": "[EST]",
+            "/members/2/j_z_kg_m2": "[EST] = J_y (slender member)",
+            "/members/2/mass_kg": "[DER] Cat 320D boom with lines, pins and stick cylinder 2 020 kg × 0.776 = 1 568 kg plus the boom-cylinder halves",
+            "/members/2/s_m": "[PUB] Cat 315C boom 5 100 mm",
+            "/members/2/t_m": "[EST]",
+            "/members/3/j_y_kg_m2": "[EST]",
+            "/members/3/j_z_kg_m2": "[EST] = J_y",
+            "/members/3/mass_kg": "[DER] Cat 320D stick with bucket cylinder and linkage 1 120 kg × 0.776 (≈ 826 kg), rounded",
+            "/members/3/s_m": "[PUB] Cat 315C stick 2 600 mm",
+            "/members/3/t_m": "[EST]",
+            "/members/4/j_y_kg_m2": "[EST]",
+            "/members/4/j_z_kg_m2": "[EST] = J_y",
+            "/members/4/mass_kg": "[PUB] Cat 315C GP bucket 0.59 m³, 538 kg (rounded to 540)",
+            "/members/4/s_m": "[PUB] Cat 315C GP bucket tip radius 1 340 mm",
+            "/members/4/t_m": "[EST]",
+            "/oil/grade": "[EST] ISO VG 46, VI 100 (the paper does not name the oil)",
+            "/oil/temperature_c": "[PUB] paper Table 1: 80 °C and 90 °C",
+            "/pose_deg": "[PUB] paper Table 1: θ3o = 35°, θ4o = 0°, θ5o = −120°",
+            "/slew/damping_nms_per_rad": "[EST]",
+            "/slew/displacement_m3_per_rad": "[DER] swing torque 42 980 N·m / swing relief 22.55 MPa (Cat 315C)",
+            "/slew/duct_volume_m3": "[EST] V21 = V22",
+            "/support/bearing_length_m": "[DER] W/(2 b p) = 16 090·9.81/(2·0.5·50 000 Pa ground pressure)",
+            "/support/centre_height_m": "[EST] L1 mass centre above ground",
+            "/support/damping_modulus_s": "[PUB] paper Table 1",
+            "/support/footprint": "[EST] eq. 11's A1 read per track (DEFAULT-MACHINE.md §5.2)",
+            "/support/gauge_m": "[PUB] Cat 315C track gauge 1 990 mm",
+            "/support/reaction_modulus_n_per_m3": "[PUB] paper Table 1 (compacted gravel / rock class, Bowles)",
+            "/support/shoe_width_m": "[PUB] 500 mm shoes",
+            "/support/tipping_line_x_m": "[PUB] track outer edge: transport width 2 490 mm / 2"
+          }
+        },
+        "initial": {
+          "displacement": {},
+          "velocity": {
+            "theta3": -2.0
+          }
+        },
+        "sampling": {
+          "t_end_s": 10.0,
+          "interval_s": 0.005
+        },
+        "direct": {
+          "method": "bdf",
+          "rtol": 1e-08,
+          "atol": 1e-10,
+          "rho_inf": 0.9
+        },
+        "damping_threshold": 0.05
+      },
       "vary": {
         "/model/oil/temperature_c": {
           "from": 60,

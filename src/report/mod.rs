@@ -26,6 +26,11 @@ struct CoordinateAcc {
     /// before the final peak time is superseded by the peak time itself.
     damping_time: f64,
     last: Option<(f64, f64)>,
+    /// Hysteresis for the crossings: a crossing counts once q has gone past ±band (0 for
+    /// simulated, noise-free signals; a few noise deviations for measured ones).
+    band: f64,
+    side: i8,
+    pending: Option<f64>,
     crossings: Vec<f64>,
     max_exact: f64,
     max_direct_diff: f64,
@@ -40,6 +45,9 @@ impl CoordinateAcc {
             sum_sq: 0.0,
             damping_time: 0.0,
             last: None,
+            band: 0.0,
+            side: 0,
+            pending: None,
             crossings: Vec::new(),
             max_exact: 0.0,
             max_direct_diff: 0.0,
@@ -59,15 +67,27 @@ impl CoordinateAcc {
         self.sum_sq += q * q;
         if let Some((t0, q0)) = self.last {
             if (q0 < 0.0 && q >= 0.0) || (q0 > 0.0 && q <= 0.0) {
-                let tc = if q != q0 {
+                self.pending = Some(if q != q0 {
                     t0 + (t - t0) * q0 / (q0 - q)
                 } else {
                     t
-                };
-                if self.crossings.len() < MAX_CROSSINGS {
+                });
+            }
+        }
+        let side = if q > self.band {
+            1
+        } else if q < -self.band {
+            -1
+        } else {
+            self.side
+        };
+        if side != self.side {
+            if self.side != 0 && self.crossings.len() < MAX_CROSSINGS {
+                if let Some(tc) = self.pending.take() {
                     self.crossings.push(tc);
                 }
             }
+            self.side = side;
         }
         if q != 0.0 {
             self.last = Some((t, q));
@@ -101,8 +121,11 @@ pub struct SignalIndicators {
     pub damping_time_s: f64,
 }
 
-pub fn signal_indicators(t: &[f64], q: &[f64], threshold: f64) -> SignalIndicators {
+/// `band`: crossings of zero count only once the signal has gone past ±band (hysteresis
+/// against noise; 0 for a clean signal).
+pub fn signal_indicators(t: &[f64], q: &[f64], threshold: f64, band: f64) -> SignalIndicators {
     let mut acc = CoordinateAcc::new();
+    acc.band = band;
     for (&t, &q) in t.iter().zip(q) {
         acc.push(t, q, threshold);
     }
