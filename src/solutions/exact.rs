@@ -22,11 +22,31 @@ pub enum ExactMethod {
 }
 
 /// Modal superposition: the coordinates c = V⁻¹ y0 of the initial state in the eigenbasis.
+///
+/// For a real system the modes come in conjugate pairs whose contributions are conjugate,
+/// so only one member of each pair is kept, with weight 2 (half the work). On a uniform
+/// grid the modal factors are advanced by the recurrence e^{λ(t+h)} = e^{λt}·e^{λh}
+/// (complex products instead of exponentials), re-anchored by direct exponentials every
+/// [`REANCHOR`] samples so that rounding cannot accumulate.
 struct Modal {
     lambda: Vec<Complex64>,
-    /// Columns c_j v_j, so that y(t) = Re Σ_j (c_j v_j) e^{λ_j t}.
+    /// Columns w_j c_j v_j (w_j = 2 for a kept pair member, 1 for a real mode), so that
+    /// y(t) = Re Σ_j (w_j c_j v_j) e^{λ_j t}.
     scaled_vectors: DMatrix<Complex64>,
+    /// Cache of the last evaluation: t, e^{λ_j t}, the step h and e^{λ_j h}, samples since
+    /// the last direct evaluation.
+    cache: Option<ModalCache>,
 }
+
+struct ModalCache {
+    t: f64,
+    factors: Vec<Complex64>,
+    step: Option<(f64, Vec<Complex64>)>,
+    since_anchor: usize,
+}
+
+/// Samples between direct evaluations of the modal exponentials.
+const REANCHOR: usize = 64;
 
 /// Propagation by the matrix exponential, with the last state cached so that a monotonic
 /// uniform grid costs one exponential and one matrix-vector product per sample.
@@ -138,21 +158,84 @@ impl Modal {
         if c.iter().any(|z| !z.re.is_finite() || !z.im.is_finite()) {
             return None;
         }
-        let mut scaled_vectors = modes.vectors.clone();
-        for (j, mut col) in scaled_vectors.column_iter_mut().enumerate() {
-            col *= c[j];
+        // Keep one member of each conjugate pair: λ_j with Im > 0 whose conjugate is also
+        // an eigenvalue (to rounding); real eigenvalues are kept as they are.
+        let lam = &modes.eigenvalues;
+        let scale = lam.iter().map(|l| l.norm()).fold(0.0, f64::max).max(1.0);
+        let tol = 1e-9 * scale;
+        let mut keep = Vec::new();
+        let mut used = vec![false; nn];
+        for j in 0..nn {
+            if used[j] {
+                continue;
+            }
+            used[j] = true;
+            if lam[j].im.abs() <= tol {
+                keep.push((j, 1.0));
+                continue;
+            }
+            let partner = (0..nn).find(|&k| !used[k] && (lam[k] - lam[j].conj()).norm() <= tol);
+            match partner {
+                Some(k) => {
+                    used[k] = true;
+                    let top = if lam[j].im > 0.0 { j } else { k };
+                    keep.push((top, 2.0));
+                }
+                // No partner (not a real system's spectrum): keep it alone.
+                None => keep.push((j, 1.0)),
+            }
         }
+        let scaled_vectors = DMatrix::from_fn(nn, keep.len(), |i, col| {
+            let (j, w) = keep[col];
+            modes.vectors[(i, j)] * c[j] * w
+        });
         Some(Modal {
-            lambda: modes.eigenvalues.iter().copied().collect(),
+            lambda: keep.iter().map(|&(j, _)| lam[j]).collect(),
             scaled_vectors,
+            cache: None,
         })
     }
 
-    fn state_at(&self, t: f64, out: &mut [f64]) {
+    /// Bring the cached e^{λ_j t} of every kept mode to t, by recurrence on a repeated step.
+    fn advance(&mut self, t: f64) {
+        let direct = |lambda: &[Complex64], t: f64| -> Vec<Complex64> {
+            lambda.iter().map(|l| (l * t).exp()).collect()
+        };
+        let next = match self.cache.take() {
+            Some(mut c) if t > c.t && c.since_anchor < REANCHOR => {
+                let h = t - c.t;
+                let same = c
+                    .step
+                    .as_ref()
+                    .is_some_and(|(h0, _)| (h - h0).abs() <= 1e-12 * (h0.abs() + t.abs()));
+                if !same {
+                    c.step = Some((h, direct(&self.lambda, h)));
+                }
+                if let Some((_, e)) = &c.step {
+                    for (f, e) in c.factors.iter_mut().zip(e) {
+                        *f *= e;
+                    }
+                }
+                c.t = t;
+                c.since_anchor += 1;
+                c
+            }
+            old => ModalCache {
+                t,
+                factors: direct(&self.lambda, t),
+                step: old.and_then(|c| c.step),
+                since_anchor: 0,
+            },
+        };
+        self.cache = Some(next);
+    }
+
+    fn state_at(&mut self, t: f64, out: &mut [f64]) {
         assert_eq!(out.len(), self.scaled_vectors.nrows(), "state length");
         out.iter_mut().for_each(|v| *v = 0.0);
-        for (j, col) in self.scaled_vectors.column_iter().enumerate() {
-            let e = (self.lambda[j] * t).exp();
+        self.advance(t);
+        let Some(cache) = &self.cache else { return };
+        for (col, e) in self.scaled_vectors.column_iter().zip(&cache.factors) {
             for (o, v) in out.iter_mut().zip(col.iter()) {
                 // Re(v e) without forming the complex product.
                 *o += v.re * e.re - v.im * e.im;
