@@ -22,6 +22,7 @@ pub mod report;
 pub mod service;
 pub mod solutions;
 pub mod system;
+pub mod web;
 
 /// The version of the request/event contract. Echoed in every `run` event.
 pub const SCHEMA_VERSION: &str = "1.0";

@@ -1,0 +1,166 @@
+// The form's fields and the JSON pointer each one edits in the run request: the one
+// place that knows the request's field names. Everything else finds fields through it.
+//
+// scale: display value = JSON value × scale (e.g. Pa -> GPa is 1e-9).
+// oil:   the field belongs to one way of giving the oil (see OIL below); hidden otherwise.
+
+export const FIELDS = [
+  {
+    id: "oil-temperature",
+    group: "oil",
+    oil: "temperature",
+    label: "Oil temperature",
+    unit: "°C",
+    pointer: "/model/oil/temperature_c",
+    scale: 1,
+    step: "1",
+    hint: "E_u and η follow from the oil grade (valid 60–100 °C)",
+  },
+  {
+    id: "oil-bulk-modulus",
+    group: "oil",
+    oil: "given",
+    label: "Bulk modulus E_u",
+    unit: "GPa",
+    pointer: "/model/oil/bulk_modulus_pa",
+    scale: 1e-9,
+    step: "0.01",
+  },
+  {
+    id: "oil-viscosity",
+    group: "oil",
+    oil: "given",
+    label: "Dynamic viscosity η",
+    unit: "mPa·s",
+    pointer: "/model/oil/viscosity_pa_s",
+    scale: 1e3,
+    step: "0.1",
+  },
+  {
+    id: "ground-modulus",
+    group: "machine",
+    label: "Ground modulus E_ro",
+    unit: "MN/m³",
+    pointer: "/model/ground/subgrade_modulus_n_per_m3",
+    scale: 1e-6,
+    step: "any",
+    hint: "paper: 550 (compacted gravel); dense sand 64–128",
+  },
+  {
+    id: "pose-theta3",
+    group: "machine",
+    label: "Boom angle θ3o",
+    unit: "°",
+    pointer: "/model/pose/theta3_deg",
+    scale: 1,
+    step: "any",
+  },
+  {
+    id: "pose-theta4",
+    group: "machine",
+    label: "Stick angle θ4o",
+    unit: "°",
+    pointer: "/model/pose/theta4_deg",
+    scale: 1,
+    step: "any",
+  },
+  {
+    id: "pose-theta5",
+    group: "machine",
+    label: "Bucket angle θ5o",
+    unit: "°",
+    pointer: "/model/pose/theta5_deg",
+    scale: 1,
+    step: "any",
+  },
+  {
+    id: "initial-theta3-rate",
+    group: "run",
+    label: "Initial boom rate θ̇3",
+    unit: "rad/s",
+    pointer: "/initial/velocity/theta3",
+    scale: 1,
+    step: "any",
+    hint: "paper: −2 rad/s (a sudden stop of the boom)",
+  },
+  {
+    id: "t-end",
+    group: "run",
+    label: "Span t_end",
+    unit: "s",
+    pointer: "/sampling/t_end_s",
+    scale: 1,
+    step: "any",
+  },
+  {
+    id: "interval",
+    group: "run",
+    label: "Sample interval Δt",
+    unit: "s",
+    pointer: "/sampling/interval_s",
+    scale: 1,
+    step: "any",
+  },
+  {
+    id: "direct-method",
+    group: "run",
+    label: "Direct method",
+    unit: "",
+    pointer: "/direct/method",
+    options: [
+      ["bdf", "BDF (variable order)"],
+      ["tr-bdf2", "TR-BDF2"],
+      ["esdirk34", "ESDIRK34"],
+      ["generalized-alpha", "Generalized-α"],
+      ["none", "none (exact only)"],
+    ],
+  },
+  {
+    id: "direct-rtol",
+    group: "run",
+    label: "Relative tolerance rtol",
+    unit: "–",
+    pointer: "/direct/rtol",
+    scale: 1,
+    step: "any",
+  },
+];
+
+// How the oil can be given. `detect` tells which way a request's oil object uses;
+// `convert` builds the oil object for the other way from what is known (the E_u and η
+// the last run reported, or the temperature it was derived from).
+export const OIL = {
+  pointer: "/model/oil",
+  ways: [
+    { value: "temperature", label: "temperature and grade" },
+    { value: "given", label: "E_u and η directly" },
+  ],
+  detect(oil) {
+    if (!oil || typeof oil !== "object") return "temperature";
+    return "temperature_c" in oil ? "temperature" : "given";
+  },
+  convert(oil, way, known) {
+    const rest = { ...oil };
+    delete rest.temperature_c;
+    delete rest.bulk_modulus_pa;
+    delete rest.viscosity_pa_s;
+    if (way === "temperature") {
+      return { ...rest, temperature_c: known.temperature_c ?? 80 };
+    }
+    return {
+      ...rest,
+      bulk_modulus_pa: known.bulk_modulus_pa ?? 1.4e9,
+      viscosity_pa_s: known.viscosity_pa_s ?? 0.0093,
+    };
+  },
+};
+
+// Coordinates plotted, with the paper's figures' units (display conversion in lib.js).
+export const PLOTTED = ["theta0", "theta1", "theta3", "theta4"];
+
+// The two embedded cases of the paper's comparison.
+export const DEFAULT_EXAMPLE = "excavator-16t-80c";
+export const COMPARE_EXAMPLES = [
+  ["excavator-16t-80c", "80 °C"],
+  ["excavator-16t-90c", "90 °C"],
+];
