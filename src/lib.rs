@@ -21,6 +21,7 @@ pub mod problem;
 pub mod report;
 pub mod service;
 pub mod solutions;
+pub mod sweep;
 pub mod system;
 pub mod web;
 

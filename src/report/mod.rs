@@ -59,7 +59,11 @@ impl CoordinateAcc {
         self.sum_sq += q * q;
         if let Some((t0, q0)) = self.last {
             if (q0 < 0.0 && q >= 0.0) || (q0 > 0.0 && q <= 0.0) {
-                let tc = if q != q0 { t0 + (t - t0) * q0 / (q0 - q) } else { t };
+                let tc = if q != q0 {
+                    t0 + (t - t0) * q0 / (q0 - q)
+                } else {
+                    t
+                };
                 if self.crossings.len() < MAX_CROSSINGS {
                     self.crossings.push(tc);
                 }
@@ -83,6 +87,31 @@ impl CoordinateAcc {
         }
         let span = used[used.len() - 1] - used[0];
         Some(2.0 * span / (used.len() - 1) as f64)
+    }
+}
+
+/// Peak, RMS, period and damping time of one recorded signal (deviation from rest): the
+/// same definitions as a simulated coordinate's, for measured runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SignalIndicators {
+    pub peak: f64,
+    pub peak_time_s: f64,
+    pub rms: f64,
+    pub period_s: Option<f64>,
+    pub damping_time_s: f64,
+}
+
+pub fn signal_indicators(t: &[f64], q: &[f64], threshold: f64) -> SignalIndicators {
+    let mut acc = CoordinateAcc::new();
+    for (&t, &q) in t.iter().zip(q) {
+        acc.push(t, q, threshold);
+    }
+    SignalIndicators {
+        peak: acc.peak,
+        peak_time_s: acc.peak_time,
+        rms: (acc.sum_sq / q.len().max(1) as f64).sqrt(),
+        period_s: acc.period(),
+        damping_time_s: acc.damping_time,
     }
 }
 
@@ -163,12 +192,10 @@ impl Indicators {
         let (q0, q1, v0, v1) = (state[0], state[1], state[n], state[n + 1]);
         let g = &m.ground;
         let a = g.half_gauge_m;
-        let near = m.statics.near_track_n
-            - g.k_o_n_per_m * (q0 + a * q1)
-            - g.b_o_ns_per_m * (v0 + a * v1);
-        let far = m.statics.far_track_n
-            - g.k_o_n_per_m * (q0 - a * q1)
-            - g.b_o_ns_per_m * (v0 - a * v1);
+        let near =
+            m.statics.near_track_n - g.k_o_n_per_m * (q0 + a * q1) - g.b_o_ns_per_m * (v0 + a * v1);
+        let far =
+            m.statics.far_track_n - g.k_o_n_per_m * (q0 - a * q1) - g.b_o_ns_per_m * (v0 - a * v1);
         (near, far)
     }
 
@@ -326,6 +353,10 @@ mod tests {
             acc.push(t, (-t).exp(), 0.05);
         }
         assert_eq!(acc.period(), None);
-        assert!((acc.damping_time - 2.99).abs() < 0.011, "{}", acc.damping_time);
+        assert!(
+            (acc.damping_time - 2.99).abs() < 0.011,
+            "{}",
+            acc.damping_time
+        );
     }
 }
