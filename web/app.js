@@ -16,6 +16,7 @@ import {
   partitionErrors,
   locatePointer,
   parseError,
+  prettyJson,
 } from "./lib.js";
 import { TimePlot, RUN_COLOURS } from "./plots.js";
 
@@ -144,6 +145,7 @@ const state = {
   comparison: null, // [Run, Run] while a comparison is shown
   abort: null,
   lastOil: {}, // E_u, η, T the last run reported: to prefill the other way of giving oil
+  oilMemory: {}, // what the oil object held before a switch (its grade, say), to restore
 };
 
 function shownRuns() {
@@ -229,7 +231,7 @@ function fillForm() {
 }
 
 function writeEditor() {
-  $("editor").value = JSON.stringify(state.request, null, 2);
+  $("editor").value = prettyJson(state.request);
   setEditorStatus("");
 }
 
@@ -265,7 +267,8 @@ function onFieldInput(pointer) {
 function onOilWay(way) {
   if (!state.request) return;
   const oil = getAt(state.request, OIL.pointer) ?? {};
-  const known = { ...state.lastOil, ...oil };
+  const known = { ...state.lastOil, ...state.oilMemory, ...oil };
+  state.oilMemory = { ...state.oilMemory, ...oil };
   setAt(state.request, OIL.pointer, OIL.convert(oil, way, known));
   writeEditor();
   fillForm();
@@ -634,7 +637,7 @@ function draw() {
       const lines = [{ name: "far track", values: r.farKn }];
       const st = r.farStatic();
       if (st !== null) lines.push({ name: "static", constant: st / 1000, dash: [2, 4], width: 1 });
-      if (k === 0) lines.push({ name: "lift-off (0)", constant: 0, colour: "#222", width: 1, dash: [8, 3] });
+      if (k === 0) lines.push({ name: "lift-off (0)", constant: 0, colour: "#222", width: 1, dash: [8, 3], shared: true });
       return { id: r.id, label: runs.length > 1 ? r.label : "", colour, t: r.t, interval: r.interval, lines };
     }),
     xMax,
@@ -677,6 +680,16 @@ function drawProgress(run) {
 }
 
 const th = (text, attrs = {}) => el("th", { scope: "col", ...attrs, text });
+
+/** A column header for a run, with the colour its lines have in the plots. */
+function runHeader(run, k) {
+  return el(
+    "th",
+    { scope: "col" },
+    el("span", { class: "swatch", "aria-hidden": "true", style: null, "data-colour": String(k % RUN_COLOURS.length) }),
+    run.label || "this run",
+  );
+}
 const td = (text, attrs = {}) => el("td", { ...attrs, text });
 
 function table(caption, head, rows, attrs = {}) {
@@ -750,7 +763,7 @@ function drawTables(runs) {
         "table",
         { id: "stability-table" },
         el("caption", { text: "Dynamic stability (MODEL.md §6) and the direct cross-check" }),
-        el("thead", {}, el("tr", {}, th("Quantity"), ...runs.map((r) => th(r.label || "this run")))),
+        el("thead", {}, el("tr", {}, th("Quantity"), ...runs.map((r, k) => runHeader(r, k)))),
         el(
           "tbody",
           {},
@@ -852,7 +865,7 @@ function onDownloadCsv() {
 }
 
 function onDownloadRequest() {
-  const text = state.request ? JSON.stringify(state.request, null, 2) + "\n" : $("editor").value;
+  const text = state.request ? prettyJson(state.request) + "\n" : $("editor").value;
   download("request.json", "application/json", text);
 }
 

@@ -41,7 +41,7 @@ export const FIELDS = [
     group: "machine",
     label: "Ground modulus E_ro",
     unit: "MN/m³",
-    pointer: "/model/ground/subgrade_modulus_n_per_m3",
+    pointer: "/model/support/reaction_modulus_n_per_m3",
     scale: 1e-6,
     step: "any",
     hint: "paper: 550 (compacted gravel); dense sand 64–128",
@@ -51,7 +51,7 @@ export const FIELDS = [
     group: "machine",
     label: "Boom angle θ3o",
     unit: "°",
-    pointer: "/model/pose/theta3_deg",
+    pointer: "/model/pose_deg/theta3",
     scale: 1,
     step: "any",
   },
@@ -60,7 +60,7 @@ export const FIELDS = [
     group: "machine",
     label: "Stick angle θ4o",
     unit: "°",
-    pointer: "/model/pose/theta4_deg",
+    pointer: "/model/pose_deg/theta4",
     scale: 1,
     step: "any",
   },
@@ -69,7 +69,7 @@ export const FIELDS = [
     group: "machine",
     label: "Bucket angle θ5o",
     unit: "°",
-    pointer: "/model/pose/theta5_deg",
+    pointer: "/model/pose_deg/theta5",
     scale: 1,
     step: "any",
   },
@@ -126,9 +126,10 @@ export const FIELDS = [
   },
 ];
 
-// How the oil can be given. `detect` tells which way a request's oil object uses;
-// `convert` builds the oil object for the other way from what is known (the E_u and η
-// the last run reported, or the temperature it was derived from).
+// How the oil can be given (src/model/oil.rs): a temperature with a grade, from which
+// E_u and η are derived, or E_u and η directly (directly given numbers win, so a request
+// with both is shown as "given"). `convert` builds the oil object for the other way from
+// what is known: the E_u and η the last run reported, or the grade it had.
 export const OIL = {
   pointer: "/model/oil",
   ways: [
@@ -137,15 +138,20 @@ export const OIL = {
   ],
   detect(oil) {
     if (!oil || typeof oil !== "object") return "temperature";
-    return "temperature_c" in oil ? "temperature" : "given";
+    return "bulk_modulus_pa" in oil || "viscosity_pa_s" in oil ? "given" : "temperature";
   },
   convert(oil, way, known) {
     const rest = { ...oil };
-    delete rest.temperature_c;
-    delete rest.bulk_modulus_pa;
-    delete rest.viscosity_pa_s;
+    for (const k of ["grade", "nu40_cst", "nu100_cst", "temperature_c", "bulk_modulus_pa", "viscosity_pa_s"]) {
+      delete rest[k];
+    }
     if (way === "temperature") {
-      return { ...rest, temperature_c: known.temperature_c ?? 80 };
+      const derived = known.nu40_cst !== undefined && known.nu100_cst !== undefined;
+      return {
+        ...rest,
+        ...(derived ? { nu40_cst: known.nu40_cst, nu100_cst: known.nu100_cst } : { grade: known.grade ?? "VG46" }),
+        temperature_c: known.temperature_c ?? 80,
+      };
     }
     return {
       ...rest,

@@ -283,3 +283,29 @@ export function parseError(text, err) {
   }
   return { message, offset };
 }
+
+// ---------------------------------------------------------------- JSON text
+
+/**
+ * JSON.stringify(value, null, 2), except that an array of numbers, strings, booleans or
+ * nulls stays on one line when it fits in `width` characters: `"s_m": [5.1, 0]`, not four
+ * lines. Same data, so JSON.parse(prettyJson(v)) deep-equals v.
+ */
+export function prettyJson(value, width = 72) {
+  const walk = (v, indent) => {
+    if (v === null || typeof v !== "object") return JSON.stringify(v) ?? "null";
+    const inner = indent + "  ";
+    if (Array.isArray(v)) {
+      if (v.length === 0) return "[]";
+      if (v.every((x) => x === null || typeof x !== "object")) {
+        const flat = `[${v.map((x) => JSON.stringify(x) ?? "null").join(", ")}]`;
+        if (flat.length + indent.length <= width) return flat;
+      }
+      return `[\n${v.map((x) => inner + walk(x, inner)).join(",\n")}\n${indent}]`;
+    }
+    const keys = Object.keys(v).filter((k) => v[k] !== undefined);
+    if (keys.length === 0) return "{}";
+    return `{\n${keys.map((k) => `${inner}${JSON.stringify(k)}: ${walk(v[k], inner)}`).join(",\n")}\n${indent}}`;
+  };
+  return walk(value, "");
+}

@@ -97,7 +97,7 @@ export class TimePlot {
     const series = [
       { label: "t [s]", value: (u, v) => (v == null ? "—" : v.toFixed(3)) },
       ...lines.map(({ run, line }) => ({
-        label: line.name + (run.label ? ` · ${run.label}` : ""),
+        label: line.name + (run.label && !line.shared ? ` · ${run.label}` : ""),
         stroke: line.colour ?? run.colour,
         width: line.width ?? (line.dash ? 1.5 : 2),
         dash: line.dash,
