@@ -835,7 +835,7 @@ function drawTables(runs) {
   }
 
   const notes = [...new Set(runs.flatMap((r) => r.system?.notes ?? []))];
-  $("notes").textContent = notes.join(" ");
+  $("notes").replaceChildren(...notes.map((n) => el("li", { text: n })));
   $("notes").hidden = notes.length === 0;
 }
 

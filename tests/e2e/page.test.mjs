@@ -198,7 +198,9 @@ test("the summary shows stability, damping times and the cross-check", async () 
   for (const label of ["Far-track minimum", "Dynamic margin", "Track lift-off", "Static stability ratio", "Cross-check"]) {
     assert.ok(stability.includes(label), `${label} in the stability table`);
   }
-  assert.ok(!stability.includes("YES — lift-off"), "the default machine does not lift off");
+  // Whether the machine lifts off is the numerics' finding (tests/paper.rs), not the page's:
+  // here only that the flag is shown.
+  assert.match(stability, /Track lift-off(no|YES)/);
   const coordinateRows = await page.locator("#coordinates table.coords-table tbody tr").count();
   assert.equal(coordinateRows, 6, "one row per coordinate θ0 … θ5");
   const damping = await page.locator("#coordinates table.coords-table tbody tr").first().locator("td").nth(4).textContent();
@@ -300,6 +302,6 @@ test("the page fits a phone's width and the plots follow it", { timeout: RUN_TIM
   }));
   assert.ok(scroll <= inner + 1, `no horizontal scroll: ${scroll} > ${inner}`);
   assert.ok(canvas <= inner && canvas > 200, `plot width ${canvas} at a ${inner} px viewport`);
-  await page.screenshot({ path: join(output, "phone.png"), fullPage: false });
+  await page.screenshot({ path: join(output, "phone.png"), fullPage: true });
   await page.setViewportSize({ width: 1440, height: 1000 });
 });
