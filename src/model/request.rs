@@ -286,8 +286,23 @@ pub fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
 /// Parse a value of any request type from bytes, with pointers on shape errors.
 pub fn parse_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, InputError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
-    let value: T = serde_path_to_error::deserialize(&mut de)
-        .map_err(|e| shape_error::<serde_json::Error>(e, std::marker::PhantomData))?;
+    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let shape = shape_error::<serde_json::Error>(e, std::marker::PhantomData);
+        // A shape error can surface before the parser reaches a syntax error further on
+        // (a truncated body whose first complete value is merely incomplete): a document
+        // that is not JSON at all is reported as such (400), whatever its shape.
+        match (
+            &shape,
+            serde_json::from_slice::<serde::de::IgnoredAny>(bytes),
+        ) {
+            (InputError::Schema(_), Err(syntax)) if !syntax.is_data() => InputError::Malformed {
+                line: syntax.line(),
+                column: syntax.column(),
+                message: strip_position(&syntax.to_string()),
+            },
+            _ => shape,
+        }
+    })?;
     de.end().map_err(|e| InputError::Malformed {
         line: e.line(),
         column: e.column(),
@@ -296,10 +311,45 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, Inp
     Ok(value)
 }
 
+/// serde buffers an internally tagged enum (`Model`, tagged by `kind`) before it
+/// deserializes the variant, so a shape error inside the model loses its path and points at
+/// `/model`. Deserialize the variant again on its own to recover the full pointer.
+fn refine_model_error(bytes: &[u8], err: InputError) -> InputError {
+    let InputError::Schema(v) = &err else {
+        return err;
+    };
+    if v.len() != 1 || v[0].pointer != "/model" {
+        return err;
+    }
+    let Ok(serde_json::Value::Object(mut doc)) = serde_json::from_slice(bytes) else {
+        return err;
+    };
+    let Some(serde_json::Value::Object(mut model)) = doc.remove("model") else {
+        return err;
+    };
+    let kind = model.remove("kind");
+    let inner = serde_json::Value::Object(model);
+    let path = match kind.as_ref().and_then(|k| k.as_str()) {
+        Some("excavator") => serde_path_to_error::deserialize::<_, super::ExcavatorModel>(inner)
+            .err()
+            .map(|e| (path_to_pointer(e.path()), e.into_inner().to_string())),
+        Some("matrices") => serde_path_to_error::deserialize::<_, super::MatricesModel>(inner)
+            .err()
+            .map(|e| (path_to_pointer(e.path()), e.into_inner().to_string())),
+        _ => None,
+    };
+    match path {
+        Some((pointer, detail)) if !pointer.is_empty() => {
+            InputError::Schema(vec![Violation::new(format!("/model{pointer}"), detail)])
+        }
+        _ => err,
+    }
+}
+
 impl RunRequest {
     /// Parse a request body.
     pub fn parse(bytes: &[u8]) -> Result<RunRequest, InputError> {
-        parse_json(bytes)
+        parse_json(bytes).map_err(|e| refine_model_error(bytes, e))
     }
 
     /// Rules on the run settings (not the model): times, tolerances, limits.
