@@ -720,6 +720,15 @@ function drawTables(runs) {
       (r) => (r.summary?.stability?.lift_off ? "warn" : null),
     ],
     [
+      "Disturbance scale to lift-off [–]",
+      (r) => {
+        const s = r.summary?.stability;
+        if (!s || !("lift_off_scale" in s)) return "—";
+        return s.lift_off_scale == null ? "never (far track does not unload)" : `× ${fmt(s.lift_off_scale, 3)}`;
+      },
+      (r) => (r.summary?.stability?.lift_off_scale != null && r.summary.stability.lift_off_scale < 1 ? "warn" : null),
+    ],
+    [
       "Static stability ratio [–]",
       (r) => {
         const s = r.summary?.stability;
