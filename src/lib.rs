@@ -24,6 +24,7 @@ pub mod service;
 pub mod solutions;
 pub mod sweep;
 pub mod system;
+pub mod web;
 
 /// The version of the request/event contract. Echoed in every `run` event.
 pub const SCHEMA_VERSION: &str = "1.0";
