@@ -208,14 +208,23 @@ impl Prepared {
         }
     }
 
-    fn modes_event(&self, normal: &NormalModes, complex: &ComplexModes, exact: &ExactSolution) -> ModesEvent {
+    fn modes_event(
+        &self,
+        normal: &NormalModes,
+        complex: &ComplexModes,
+        exact: &ExactSolution,
+    ) -> ModesEvent {
         let names = self.coordinates();
         ModesEvent {
             normal: normal
                 .modes
                 .iter()
                 .map(|m| NormalModeView {
-                    shape_by_coordinate: names.iter().cloned().zip(m.shape.iter().copied()).collect(),
+                    shape_by_coordinate: names
+                        .iter()
+                        .cloned()
+                        .zip(m.shape.iter().copied())
+                        .collect(),
                     dominant: names[m.dominant_coordinate].clone(),
                     mode: m.clone(),
                 })
@@ -274,7 +283,10 @@ impl Prepared {
             Ok(v) => v,
             Err(e) => return fail(sink, e),
         };
-        emit!(sink, Event::Modes(self.modes_event(&normal, &complex, &exact)));
+        emit!(
+            sink,
+            Event::Modes(self.modes_event(&normal, &complex, &exact))
+        );
         emit!(sink, Event::Static(self.static_event()));
         Outcome::Completed { verdict: None }
     }
@@ -288,18 +300,25 @@ impl Prepared {
             Ok(v) => v,
             Err(e) => return fail(sink, e),
         };
-        emit!(sink, Event::Modes(self.modes_event(&normal, &complex, &exact)));
+        emit!(
+            sink,
+            Event::Modes(self.modes_event(&normal, &complex, &exact))
+        );
         emit!(sink, Event::Static(self.static_event()));
 
         let sys = &self.assembled.system;
         let n = sys.dofs();
         let req = &self.request;
         let classical = ClassicalModal::new(sys, &normal, &self.y0);
-        let machine = self.assembled.excavator.as_ref().map(|x| MachineIndicators {
-            statics: x.statics.clone(),
-            ground: x.ground.clone(),
-            chambers: x.chambers.clone(),
-        });
+        let machine = self
+            .assembled
+            .excavator
+            .as_ref()
+            .map(|x| MachineIndicators {
+                statics: x.statics.clone(),
+                ground: x.ground.clone(),
+                chambers: x.chambers.clone(),
+            });
         let method = req.direct.method;
         let has_direct = method != DirectMethod::None;
         let mut indicators = Indicators::new(
@@ -398,9 +417,9 @@ impl Prepared {
         let passed = verdict.as_ref().map(|v| v.passed);
         let summary = SummaryEvent {
             samples: self.samples(),
-            crosscheck: ind.crosscheck_max_rel_diff.map(|d| {
-                report::crosscheck(method.name(), req.direct.rtol, req.direct.atol, d)
-            }),
+            crosscheck: ind
+                .crosscheck_max_rel_diff
+                .map(|d| report::crosscheck(method.name(), req.direct.rtol, req.direct.atol, d)),
             coordinates: ind.coordinates,
             classical_modal: ind.classical,
             stability: ind.stability,

@@ -75,14 +75,20 @@ impl From<&InputError> for Problem {
                 p.column = Some(*column);
                 p
             }
-            InputError::Schema(v) => {
-                Problem::new(422, "schema", "The request does not match the schema", summary(v))
-                    .with_errors(v.clone())
-            }
-            InputError::Invalid(v) => {
-                Problem::new(422, "invalid", "The request is not physically valid", summary(v))
-                    .with_errors(v.clone())
-            }
+            InputError::Schema(v) => Problem::new(
+                422,
+                "schema",
+                "The request does not match the schema",
+                summary(v),
+            )
+            .with_errors(v.clone()),
+            InputError::Invalid(v) => Problem::new(
+                422,
+                "invalid",
+                "The request is not physically valid",
+                summary(v),
+            )
+            .with_errors(v.clone()),
             InputError::Limit(v) => {
                 Problem::new(422, "limit", "A published limit is exceeded", summary(v))
                     .with_errors(v.clone())

@@ -60,7 +60,10 @@ impl MatricesModel {
             if rows.len() != n {
                 c.push(
                     &p,
-                    format!("must have {n} rows (one per coordinate), got {}", rows.len()),
+                    format!(
+                        "must have {n} rows (one per coordinate), got {}",
+                        rows.len()
+                    ),
                 );
                 continue;
             }
@@ -85,9 +88,18 @@ impl MatricesModel {
         if !c.is_empty() || mats.len() != 3 {
             return Err(c.violations);
         }
-        let k = mats.pop().map(|(_, m)| m).unwrap_or_else(|| DMatrix::zeros(n, n));
-        let f = mats.pop().map(|(_, m)| m).unwrap_or_else(|| DMatrix::zeros(n, n));
-        let m = mats.pop().map(|(_, m)| m).unwrap_or_else(|| DMatrix::zeros(n, n));
+        let k = mats
+            .pop()
+            .map(|(_, m)| m)
+            .unwrap_or_else(|| DMatrix::zeros(n, n));
+        let f = mats
+            .pop()
+            .map(|(_, m)| m)
+            .unwrap_or_else(|| DMatrix::zeros(n, n));
+        let m = mats
+            .pop()
+            .map(|(_, m)| m)
+            .unwrap_or_else(|| DMatrix::zeros(n, n));
         let scale = m.amax().max(f64::MIN_POSITIVE);
         for i in 0..n {
             for j in (i + 1)..n {

@@ -403,7 +403,10 @@ impl RunRequest {
                     cr.min_static_stability_ratio,
                 ),
                 ("/criteria/max_damping_time_s", cr.max_damping_time_s),
-                ("/criteria/max_crosscheck_rel_diff", cr.max_crosscheck_rel_diff),
+                (
+                    "/criteria/max_crosscheck_rel_diff",
+                    cr.max_crosscheck_rel_diff,
+                ),
                 ("/criteria/min_damping_ratio", cr.min_damping_ratio),
             ] {
                 if let Some(v) = v {

@@ -59,7 +59,11 @@ impl CoordinateAcc {
         self.sum_sq += q * q;
         if let Some((t0, q0)) = self.last {
             if (q0 < 0.0 && q >= 0.0) || (q0 > 0.0 && q <= 0.0) {
-                let tc = if q != q0 { t0 + (t - t0) * q0 / (q0 - q) } else { t };
+                let tc = if q != q0 {
+                    t0 + (t - t0) * q0 / (q0 - q)
+                } else {
+                    t
+                };
                 if self.crossings.len() < MAX_CROSSINGS {
                     self.crossings.push(tc);
                 }
@@ -163,12 +167,10 @@ impl Indicators {
         let (q0, q1, v0, v1) = (state[0], state[1], state[n], state[n + 1]);
         let g = &m.ground;
         let a = g.half_gauge_m;
-        let near = m.statics.near_track_n
-            - g.k_o_n_per_m * (q0 + a * q1)
-            - g.b_o_ns_per_m * (v0 + a * v1);
-        let far = m.statics.far_track_n
-            - g.k_o_n_per_m * (q0 - a * q1)
-            - g.b_o_ns_per_m * (v0 - a * v1);
+        let near =
+            m.statics.near_track_n - g.k_o_n_per_m * (q0 + a * q1) - g.b_o_ns_per_m * (v0 + a * v1);
+        let far =
+            m.statics.far_track_n - g.k_o_n_per_m * (q0 - a * q1) - g.b_o_ns_per_m * (v0 - a * v1);
         (near, far)
     }
 
@@ -326,6 +328,10 @@ mod tests {
             acc.push(t, (-t).exp(), 0.05);
         }
         assert_eq!(acc.period(), None);
-        assert!((acc.damping_time - 2.99).abs() < 0.011, "{}", acc.damping_time);
+        assert!(
+            (acc.damping_time - 2.99).abs() < 0.011,
+            "{}",
+            acc.damping_time
+        );
     }
 }

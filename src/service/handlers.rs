@@ -1,0 +1,189 @@
+//! Thin handlers: negotiate, extract, call the pipeline, hand the result to the transport.
+//! No arithmetic here; every number comes from the pipeline or the model types.
+
+use super::error::{body_rejection, ApiError};
+use super::media::{self, MODES_FORMATS, RUN_FORMATS};
+use super::streaming::{self, blocking, Job};
+use super::AppState;
+use crate::model::{Limits, RunRequest};
+use crate::pipeline::{self, Prepared};
+use axum::extract::rejection::PathRejection;
+use axum::extract::{FromRequest, Path, Request, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode, Uri};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use bytes::Bytes;
+use schemars::JsonSchema;
+use serde::Serialize;
+use std::sync::Arc;
+
+type Shared = State<Arc<AppState>>;
+
+/// A request body declared as JSON and within `max_body_bytes`; checked before any
+/// parsing, so that the wrong media type is 415 and an oversized body 413.
+pub struct JsonBody(pub Bytes);
+
+impl FromRequest<Arc<AppState>> for JsonBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &Arc<AppState>) -> Result<Self, ApiError> {
+        let content_type = req.headers().get(header::CONTENT_TYPE);
+        if !media::is_json(content_type) {
+            return Err(ApiError::UnsupportedMediaType {
+                got: content_type.and_then(|h| h.to_str().ok()).map(String::from),
+            });
+        }
+        let limit = state.config.limits.max_body_bytes;
+        Bytes::from_request(req, state)
+            .await
+            .map(JsonBody)
+            .map_err(|e| body_rejection(e, limit))
+    }
+}
+
+/// Parse, validate and assemble on the blocking pool, before any response starts.
+async fn prepare(state: &AppState, body: Bytes) -> Result<Prepared, ApiError> {
+    let limits = state.config.limits.clone();
+    blocking(move || pipeline::prepare_bytes(&body, &limits))
+        .await?
+        .map_err(ApiError::from)
+}
+
+/// `POST /v1/runs`: the event stream of a run.
+pub async fn run(
+    State(state): Shared,
+    headers: HeaderMap,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    let format = media::negotiate(headers.get(header::ACCEPT), RUN_FORMATS)?;
+    let prepared = prepare(&state, body).await?;
+    streaming::respond(&state, prepared, Job::Run, format)
+}
+
+/// `POST /v1/modes`: system, modes and statics, no time integration.
+pub async fn modes(
+    State(state): Shared,
+    headers: HeaderMap,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    let format = media::negotiate(headers.get(header::ACCEPT), MODES_FORMATS)?;
+    let prepared = prepare(&state, body).await?;
+    streaming::respond(&state, prepared, Job::Modes, format)
+}
+
+/// `POST /v1/validate`: 204 when the request would run.
+pub async fn validate(
+    State(state): Shared,
+    JsonBody(body): JsonBody,
+) -> Result<StatusCode, ApiError> {
+    prepare(&state, body).await.map(|_| StatusCode::NO_CONTENT)
+}
+
+/// One embedded example in `GET /v1/examples`.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct ExampleLink {
+    pub name: String,
+    pub title: String,
+    /// Where its run request is.
+    pub href: String,
+}
+
+fn example_title(name: &str) -> String {
+    match name {
+        "excavator-16t-80c" => "16 t excavator of the paper, oil at 80 °C".into(),
+        "excavator-16t-90c" => "16 t excavator of the paper, oil at 90 °C".into(),
+        other => format!("Embedded example {other}"),
+    }
+}
+
+/// `GET /v1/examples`.
+pub async fn examples() -> Json<Vec<ExampleLink>> {
+    Json(
+        crate::examples::names()
+            .into_iter()
+            .map(|name| ExampleLink {
+                name: name.to_string(),
+                title: example_title(name),
+                href: format!("/v1/examples/{name}"),
+            })
+            .collect(),
+    )
+}
+
+/// `GET /v1/examples/{name}`: the run request, ready to POST to `/v1/runs`.
+pub async fn example(
+    name: Result<Path<String>, PathRejection>,
+) -> Result<Json<RunRequest>, ApiError> {
+    let Path(name) = name?;
+    let lookup = name.clone();
+    blocking(move || crate::examples::by_name(&lookup))
+        .await?
+        .map(Json)
+        .ok_or_else(|| {
+            ApiError::NotFound(format!(
+                "no example named {name:?}; known: {}",
+                crate::examples::names().join(", ")
+            ))
+        })
+}
+
+/// `GET /v1/limits`.
+pub async fn limits(State(state): Shared) -> Json<Limits> {
+    Json(state.config.limits.clone())
+}
+
+/// Body of `/healthz` and `/readyz`.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct Health {
+    /// `ok` (alive), `ready` (accepting runs).
+    pub status: String,
+}
+
+/// `GET /healthz`: the process answers.
+pub async fn healthz() -> Json<Health> {
+    Json(Health {
+        status: "ok".into(),
+    })
+}
+
+/// `GET /readyz`: 503 once a shutdown has begun.
+pub async fn readyz(State(state): Shared) -> Result<Json<Health>, ApiError> {
+    if state.shutdown.is_draining() {
+        return Err(ApiError::ShuttingDown);
+    }
+    Ok(Json(Health {
+        status: "ready".into(),
+    }))
+}
+
+/// `GET /metrics`: Prometheus text format.
+pub async fn metrics(State(state): Shared) -> impl IntoResponse {
+    (
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
+        )],
+        state.metrics.render(),
+    )
+}
+
+/// `GET /openapi.json`: generated at startup from the Rust types and the live limits.
+pub async fn openapi(State(state): Shared) -> impl IntoResponse {
+    (
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/json"),
+        )],
+        state.openapi.clone(),
+    )
+}
+
+/// Fallback: no route matches.
+pub async fn not_found(uri: Uri) -> ApiError {
+    ApiError::NotFound(format!("no resource at {}", uri.path()))
+}
+
+/// The path exists, the method does not.
+pub async fn method_not_allowed() -> ApiError {
+    ApiError::MethodNotAllowed
+}

@@ -1,0 +1,304 @@
+//! The OpenAPI 3.1 document, generated from the Rust types: schemars (JSON Schema 2020-12,
+//! which OpenAPI 3.1 uses as is) describes RunRequest, Event, Problem, Limits and the small
+//! response types; this module only adds paths, media types and status codes. `api/` in
+//! the repository holds the document for the default limits; a test keeps it current.
+
+use super::handlers::{ExampleLink, Health};
+use crate::events::Event;
+use crate::model::{Limits, RunRequest};
+use crate::problem::Problem;
+use schemars::generate::SchemaSettings;
+use schemars::{JsonSchema, SchemaGenerator};
+use serde_json::{json, Map, Value};
+
+const NDJSON: &str = "application/x-ndjson";
+const SSE: &str = "text/event-stream";
+const JSON: &str = "application/json";
+const CSV: &str = "text/csv";
+const PROBLEM: &str = super::error::PROBLEM_JSON;
+
+/// The JSON Schema (2020-12) of a run request, as `api/request.schema.json`.
+pub fn request_schema() -> Value {
+    let generator = SchemaSettings::draft2020_12().into_generator();
+    generator.into_root_schema_for::<RunRequest>().to_value()
+}
+
+/// Collects component schemas; `schema::<T>()` gives the `$ref` to use in a path.
+struct Components {
+    generator: SchemaGenerator,
+}
+
+impl Components {
+    fn new() -> Components {
+        let settings = SchemaSettings::draft2020_12().with(|s| {
+            s.definitions_path = "/components/schemas".into();
+            s.meta_schema = None;
+        });
+        Components {
+            generator: settings.into_generator(),
+        }
+    }
+
+    fn schema<T: JsonSchema>(&mut self) -> Value {
+        self.generator.subschema_for::<T>().to_value()
+    }
+
+    fn into_map(mut self) -> Map<String, Value> {
+        self.generator.take_definitions(true)
+    }
+}
+
+fn limits_text(limits: &Limits) -> String {
+    format!(
+        "Limits in force: request bodies up to {} bytes; at most {} samples, {} degrees of \
+         freedom and {} direct-method steps per run; simulated span up to {} s with a sample \
+         interval of at least {} s; at most {} s of wall-clock time per run (then the stream \
+         ends with an `error` event of kind `wall-time`). `GET /v1/limits` returns them.",
+        limits.max_body_bytes,
+        limits.max_samples,
+        limits.max_dofs,
+        limits.max_steps,
+        limits.max_t_end_s,
+        limits.min_interval_s,
+        limits.max_wall_time_s,
+    )
+}
+
+/// A response with a problem document.
+fn problem(description: &str, problem_ref: &Value) -> Value {
+    json!({
+        "description": description,
+        "headers": { "x-request-id": { "$ref": "#/components/headers/RequestId" } },
+        "content": { PROBLEM: { "schema": problem_ref } }
+    })
+}
+
+/// A JSON response.
+fn ok_json(description: &str, schema: Value) -> Value {
+    json!({
+        "description": description,
+        "headers": { "x-request-id": { "$ref": "#/components/headers/RequestId" } },
+        "content": { JSON: { "schema": schema } }
+    })
+}
+
+/// The event stream in the media types offered (`csv` for runs only).
+fn stream_response(event_ref: &Value, csv: bool) -> Value {
+    let mut content = json!({
+        NDJSON: {
+            "schema": event_ref,
+            "description": "One event per line (the default, also for `*/*` or no Accept)."
+        },
+        SSE: {
+            "schema": { "type": "string" },
+            "description": "Server-sent events: `event: <name>` and `data: <event JSON>` per event."
+        },
+        JSON: {
+            "schema": {
+                "type": "object",
+                "required": ["events"],
+                "properties": { "events": { "type": "array", "items": event_ref } }
+            },
+            "description": "The whole stream as one document."
+        }
+    });
+    if csv {
+        content[CSV] = json!({
+            "schema": { "type": "string" },
+            "description": "The samples: header `t,exact.<coordinate>…,direct.<coordinate>…` \
+                (direct columns only when a direct method runs), one row per sample. A run that \
+                fails part-way ends the body abnormally (no final chunk); use NDJSON to read the \
+                error event."
+        });
+    }
+    json!({
+        "description": "The event stream: `run`, `system`, `modes`, `static`, then (runs only) \
+            one `sample` per output time and the `summary`; a failure part-way ends it with an \
+            `error` event (kinds: `integrator`, `step-limit`, `non-finite`, `wall-time`, \
+            `analysis`, `shutdown`, `internal`). Each event is sent as soon as it is computed.",
+        "headers": { "x-request-id": { "$ref": "#/components/headers/RequestId" } },
+        "content": content
+    })
+}
+
+/// The OpenAPI document for a server with these limits.
+pub fn document(limits: &Limits) -> Value {
+    let mut c = Components::new();
+    let request = c.schema::<RunRequest>();
+    let event = c.schema::<Event>();
+    let problem_ref = c.schema::<Problem>();
+    let limits_ref = c.schema::<Limits>();
+    let examples_ref = c.schema::<Vec<ExampleLink>>();
+    let health_ref = c.schema::<Health>();
+    let limits_value = serde_json::to_value(limits).unwrap_or(Value::Null);
+    let limit_text = limits_text(limits);
+
+    let body = json!({
+        "required": true,
+        "description": format!("A run request. {limit_text}"),
+        "content": { JSON: { "schema": request } }
+    });
+    let p = |d: &str| problem(d, &problem_ref);
+    let refused = |extra: &[(&str, Value)]| -> Value {
+        let mut r = json!({
+            "400": p("Malformed JSON: the problem has `line` and `column`."),
+            "401": p("API keys are configured and the request has no valid `Authorization: Bearer <key>`."),
+            "413": p("The body exceeds `max_body_bytes`."),
+            "415": p("The body is not sent as `application/json`."),
+            "422": p("The request does not match the schema, is not physically valid, or exceeds a \
+                published limit: `errors` lists every violation with its JSON pointer."),
+            "503": p("Every run slot is busy (`Retry-After: 1`), the server is shutting down, or \
+                an internal error stopped the computation before it started.")
+        });
+        for (status, value) in extra {
+            r[*status] = value.clone();
+        }
+        r
+    };
+    let mut busy = p(
+        "Every run slot is busy (with `Retry-After: 1`), the server is shutting \
+        down, or an internal error stopped the computation before it started.",
+    );
+    busy["headers"]["Retry-After"] = json!({
+        "description": "Seconds to wait before retrying (when every run slot is busy).",
+        "schema": { "type": "integer" }
+    });
+    let not_acceptable = p("No offered media type satisfies `Accept`.");
+    let security = json!([{ "bearer": [] }, {}]);
+
+    let paths = json!({
+        "/v1/runs": { "post": {
+            "operationId": "run",
+            "summary": "Run: modes, exact modal and direct solutions, indicators, as a stream",
+            "description": format!("Validates the request (refusals are problem documents with \
+                a status code, before any stream starts), then streams the events while they are \
+                computed. {limit_text}"),
+            "security": security,
+            "requestBody": body,
+            "responses": refused(&[
+                ("200", stream_response(&event, true)),
+                ("406", not_acceptable.clone()),
+                ("503", busy.clone()),
+            ])
+        }},
+        "/v1/modes": { "post": {
+            "operationId": "modes",
+            "summary": "System, modes and static reactions, no time integration",
+            "security": security,
+            "requestBody": body,
+            "responses": refused(&[
+                ("200", stream_response(&event, false)),
+                ("406", not_acceptable),
+                ("503", busy),
+            ])
+        }},
+        "/v1/validate": { "post": {
+            "operationId": "validate",
+            "summary": "Validate a run request without running it",
+            "security": security,
+            "requestBody": body,
+            "responses": refused(&[
+                ("204", json!({
+                    "description": "The request is valid and within the limits.",
+                    "headers": { "x-request-id": { "$ref": "#/components/headers/RequestId" } }
+                })),
+            ])
+        }},
+        "/v1/examples": { "get": {
+            "operationId": "listExamples",
+            "summary": "The embedded example requests",
+            "security": security,
+            "responses": {
+                "200": ok_json("Name, title and link of each example.", examples_ref),
+                "401": p("API keys are configured and none was sent."),
+            }
+        }},
+        "/v1/examples/{name}": { "get": {
+            "operationId": "getExample",
+            "summary": "One embedded example: a run request ready for POST /v1/runs",
+            "security": security,
+            "parameters": [{
+                "name": "name", "in": "path", "required": true,
+                "schema": { "type": "string" },
+                "description": "An example's name from GET /v1/examples."
+            }],
+            "responses": {
+                "200": ok_json("The run request.", c.schema::<RunRequest>()),
+                "400": p("The name cannot be decoded."),
+                "401": p("API keys are configured and none was sent."),
+                "404": p("No example of that name."),
+                "503": p("An internal error stopped the lookup."),
+            }
+        }},
+        "/v1/limits": { "get": {
+            "operationId": "limits",
+            "summary": "The limits in force",
+            "description": limit_text,
+            "security": security,
+            "responses": {
+                "200": ok_json("The limits.", limits_ref),
+                "401": p("API keys are configured and none was sent."),
+            }
+        }},
+        "/openapi.json": { "get": {
+            "operationId": "openapi",
+            "summary": "This document (with the server's limits)",
+            "responses": { "200": ok_json("OpenAPI 3.1.", json!({ "type": "object" })) }
+        }},
+        "/healthz": { "get": {
+            "operationId": "healthz",
+            "summary": "Liveness",
+            "responses": { "200": ok_json("The process answers.", health_ref.clone()) }
+        }},
+        "/readyz": { "get": {
+            "operationId": "readyz",
+            "summary": "Readiness: 503 once a shutdown has begun",
+            "responses": {
+                "200": ok_json("Accepting runs.", health_ref),
+                "503": p("Shutting down."),
+            }
+        }},
+        "/metrics": { "get": {
+            "operationId": "metrics",
+            "summary": "Prometheus metrics",
+            "responses": { "200": {
+                "description": "Requests by route and status, runs in flight and by outcome, \
+                    run durations, samples streamed, runs refused for capacity.",
+                "content": { "text/plain": { "schema": { "type": "string" } } }
+            }}
+        }}
+    });
+
+    json!({
+        "openapi": "3.1.0",
+        "jsonSchemaDialect": "https://json-schema.org/draft/2020-12/schema",
+        "info": {
+            "title": "excavator-dyn",
+            "version": env!("CARGO_PKG_VERSION"),
+            "summary": "How a hydraulic excavator oscillates and how close it comes to tipping.",
+            "description": format!("M·q̈ + F·q̇ + K·q = 0 solved by an exact modal method and \
+                cross-checked by an implicit integrator, streamed as events. Contract version \
+                {}. Errors are RFC 9457 problem documents (`application/problem+json`). Every \
+                response carries `x-request-id`. {limit_text}", crate::SCHEMA_VERSION),
+            "license": { "name": "MIT", "identifier": "MIT" }
+        },
+        "x-limits": limits_value,
+        "paths": paths,
+        "components": {
+            "schemas": c.into_map(),
+            "headers": {
+                "RequestId": {
+                    "description": "The request's `x-request-id`, or one generated for it.",
+                    "schema": { "type": "string" }
+                }
+            },
+            "securitySchemes": {
+                "bearer": {
+                    "type": "http",
+                    "scheme": "bearer",
+                    "description": "Required on /v1/* only when the server has API keys."
+                }
+            }
+        }
+    })
+}

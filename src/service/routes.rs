@@ -1,0 +1,110 @@
+//! Every route and layer of the service, in one place, top to bottom.
+
+use super::{auth, handlers, metrics, AppState};
+use axum::extract::{DefaultBodyLimit, MatchedPath};
+use axum::http::{header, HeaderName, HeaderValue, Method, Request, Response};
+use axum::middleware::from_fn_with_state;
+use axum::routing::{get, post};
+use axum::Router;
+use std::sync::Arc;
+use std::time::Duration;
+use tower_http::cors::{AllowOrigin, CorsLayer};
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
+use tower_http::trace::TraceLayer;
+use tracing::Span;
+
+/// The request id header: taken from the request, or generated, and echoed on every
+/// response.
+pub const REQUEST_ID: &str = "x-request-id";
+
+pub fn router(state: Arc<AppState>) -> Router {
+    // The API proper: behind the API keys when any is configured.
+    let v1 = Router::new()
+        .route("/v1/runs", post(handlers::run))
+        .route("/v1/modes", post(handlers::modes))
+        .route("/v1/validate", post(handlers::validate))
+        .route("/v1/examples", get(handlers::examples))
+        .route("/v1/examples/{name}", get(handlers::example))
+        .route("/v1/limits", get(handlers::limits))
+        .route_layer(from_fn_with_state(state.clone(), auth::require_api_key));
+    // Operations: always open.
+    let open = Router::new()
+        .route("/healthz", get(handlers::healthz))
+        .route("/readyz", get(handlers::readyz))
+        .route("/metrics", get(handlers::metrics))
+        .route("/openapi.json", get(handlers::openapi));
+
+    // Layers wrap what is above them: the last one added sees the request first.
+    v1.merge(open)
+        .fallback(handlers::not_found)
+        .method_not_allowed_fallback(handlers::method_not_allowed)
+        .layer(DefaultBodyLimit::max(state.config.limits.max_body_bytes))
+        .layer(from_fn_with_state(state.clone(), metrics::record))
+        .layer(cors(&state.config.cors_origins))
+        .layer(PropagateRequestIdLayer::new(HeaderName::from_static(
+            REQUEST_ID,
+        )))
+        .layer(
+            TraceLayer::new_for_http()
+                .make_span_with(request_span)
+                .on_request(())
+                .on_response(log_response)
+                .on_eos(log_end_of_stream),
+        )
+        .layer(SetRequestIdLayer::new(
+            HeaderName::from_static(REQUEST_ID),
+            MakeRequestUuid,
+        ))
+        .with_state(state)
+}
+
+/// CORS for the configured origins (`*` for any); none configured: no CORS headers.
+fn cors(origins: &[String]) -> CorsLayer {
+    let allow = if origins.iter().any(|o| o == "*") {
+        AllowOrigin::any()
+    } else {
+        AllowOrigin::list(origins.iter().filter_map(|o| HeaderValue::from_str(o).ok()))
+    };
+    CorsLayer::new()
+        .allow_origin(allow)
+        .allow_methods([Method::GET, Method::POST])
+        .allow_headers([
+            header::CONTENT_TYPE,
+            header::ACCEPT,
+            header::AUTHORIZATION,
+            HeaderName::from_static(REQUEST_ID),
+        ])
+        .expose_headers([HeaderName::from_static(REQUEST_ID), header::RETRY_AFTER])
+        .max_age(Duration::from_secs(600))
+}
+
+fn request_span<B>(req: &Request<B>) -> Span {
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or("unmatched", |p| p.as_str());
+    let id = req
+        .headers()
+        .get(REQUEST_ID)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("-");
+    tracing::info_span!(
+        "request",
+        request_id = %id,
+        method = %req.method(),
+        route = %route,
+        path = %req.uri().path(),
+    )
+}
+
+fn log_response<B>(res: &Response<B>, latency: Duration, _span: &Span) {
+    tracing::info!(
+        status = res.status().as_u16(),
+        duration_s = latency.as_secs_f64(),
+        "response"
+    );
+}
+
+fn log_end_of_stream(_trailers: Option<&axum::http::HeaderMap>, total: Duration, _span: &Span) {
+    tracing::info!(duration_s = total.as_secs_f64(), "stream ended");
+}

@@ -1,0 +1,383 @@
+//! From a prepared run to a streaming response body.
+//!
+//! The computation runs on tokio's blocking pool while it holds a run permit; it hands
+//! each event to a bounded channel, so a slow client slows the computation instead of
+//! growing memory. The response body drains the channel, encodes, and ends when the
+//! computation does, when the client goes away (the receiver drops: the sink returns
+//! `Break` and `Control::cancel` is set), or when the drain timeout of a shutdown passes
+//! (an `error` event of kind `shutdown`).
+
+use super::encoding::{Encoder, Unrepresentable};
+use super::error::ApiError;
+use super::media::Format;
+use super::metrics::{Metrics, RunEnd};
+use super::AppState;
+use crate::events::{ErrorEvent, Event};
+use crate::model::DirectMethod;
+use crate::pipeline::{Control, Outcome, Prepared, Sink};
+use axum::body::Body;
+use axum::http::{header, HeaderValue};
+use axum::response::{IntoResponse, Response};
+use bytes::Bytes;
+use std::ops::ControlFlow;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use tokio::sync::{mpsc, watch, OwnedSemaphorePermit};
+
+/// Bytes gathered into one body chunk when events are already waiting (events that are
+/// not yet computed are never waited for: each chunk goes out as soon as it exists).
+const CHUNK_BYTES: usize = 32 * 1024;
+
+/// What to compute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Job {
+    /// The whole run: header events, samples, summary.
+    Run,
+    /// `run`, `system`, `modes`, `static` only.
+    Modes,
+}
+
+/// Run `f` on the blocking pool; a panic becomes [`ApiError::Internal`] (logged).
+pub async fn blocking<T, F>(f: F) -> Result<T, ApiError>
+where
+    T: Send + 'static,
+    F: FnOnce() -> T + Send + 'static,
+{
+    let span = tracing::Span::current();
+    let joined = tokio::task::spawn_blocking(move || {
+        let _entered = span.enter();
+        catch_unwind(AssertUnwindSafe(f)).map_err(|p| panic_message(p.as_ref()))
+    })
+    .await;
+    match joined {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(msg)) => {
+            tracing::error!(panic = %msg, "computation panicked before the response");
+            Err(ApiError::Internal(msg))
+        }
+        Err(e) => Err(ApiError::Internal(e.to_string())),
+    }
+}
+
+fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "panic".to_string())
+}
+
+/// Take a run permit (never wait: 503 when none is free), start the computation and
+/// return the streaming response.
+pub fn respond(
+    state: &Arc<AppState>,
+    prepared: Prepared,
+    job: Job,
+    format: Format,
+) -> Result<Response, ApiError> {
+    if state.shutdown.is_draining() {
+        return Err(ApiError::ShuttingDown);
+    }
+    let permit = Arc::clone(&state.permits)
+        .try_acquire_owned()
+        .map_err(|_| {
+            state.metrics.rejected_for_capacity();
+            ApiError::AtCapacity {
+                max_concurrent_runs: state.config.max_concurrent_runs,
+            }
+        })?;
+    let control = Control::new(prepared.limits.max_wall_time_s);
+    let encoder = Encoder::new(
+        format,
+        prepared.coordinates().to_vec(),
+        prepared.request.direct.method != DirectMethod::None,
+    );
+    let cancel = CancelOnDrop(Arc::clone(&control.cancel));
+    let events = spawn_computation(
+        Arc::clone(&state.metrics),
+        permit,
+        state.config.channel_capacity,
+        control,
+        move |control, sink| match job {
+            Job::Run => prepared.run(control, sink),
+            Job::Modes => prepared.modes(sink),
+        },
+    );
+    let body = body_stream(events, encoder, cancel, state.shutdown.abort_signal());
+    let mut response = Body::from_stream(body).into_response();
+    let headers = response.headers_mut();
+    headers.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(format.media_type()),
+    );
+    headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    // Reverse proxies (nginx) must pass chunks on as they come.
+    headers.insert("x-accel-buffering", HeaderValue::from_static("no"));
+    Ok(response)
+}
+
+/// Start `job` on the blocking pool with its sink feeding a bounded channel. The permit
+/// and the in-flight count are held until the job returns.
+pub fn spawn_computation<F>(
+    metrics: Arc<Metrics>,
+    permit: OwnedSemaphorePermit,
+    capacity: usize,
+    control: Control,
+    job: F,
+) -> mpsc::Receiver<Event>
+where
+    F: FnOnce(&Control, &mut Sink<'_>) -> Outcome + Send + 'static,
+{
+    let (tx, rx) = mpsc::channel::<Event>(capacity.max(1));
+    let span = tracing::Span::current();
+    tokio::task::spawn_blocking(move || {
+        let _entered = span.enter();
+        let _permit = permit;
+        let guard = metrics.run_started();
+        let mut sink = |ev: Event| {
+            let is_sample = matches!(ev, Event::Sample(_));
+            if tx.blocking_send(ev).is_err() {
+                return ControlFlow::Break(());
+            }
+            if is_sample {
+                metrics.sample_streamed();
+            }
+            ControlFlow::Continue(())
+        };
+        let result = catch_unwind(AssertUnwindSafe(|| job(&control, &mut sink)));
+        let end = match result {
+            Ok(Outcome::Completed { .. }) => RunEnd::Completed,
+            Ok(Outcome::Failed(e)) => {
+                tracing::warn!(kind = %e.kind, detail = %e.detail, "run failed");
+                RunEnd::Failed
+            }
+            Ok(Outcome::Cancelled) => {
+                tracing::info!("run cancelled: the client went away or the server is stopping");
+                RunEnd::Cancelled
+            }
+            Err(p) => {
+                let msg = panic_message(p.as_ref());
+                tracing::error!(panic = %msg, "computation panicked mid-stream");
+                let _ = tx.blocking_send(Event::Error(ErrorEvent {
+                    kind: "internal".into(),
+                    detail: format!("an internal error stopped the computation: {msg}"),
+                    t: None,
+                }));
+                RunEnd::Panicked
+            }
+        };
+        guard.finish(end);
+    });
+    rx
+}
+
+/// Sets the computation's cancel flag when the response body is dropped, whether it
+/// finished or the client went away mid-stream.
+pub struct CancelOnDrop(pub Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+struct BodyState {
+    events: mpsc::Receiver<Event>,
+    encoder: Encoder,
+    cancel: CancelOnDrop,
+    abort: watch::Receiver<bool>,
+    started: bool,
+    done: bool,
+    /// An error to end the body with after the bytes before it went out.
+    pending_error: Option<std::io::Error>,
+}
+
+enum Next {
+    Event(Option<Event>),
+    Shutdown,
+}
+
+/// Resolves when the server's drain timeout has passed (or the server is gone).
+async fn aborted(abort: &mut watch::Receiver<bool>) {
+    let _ = abort.wait_for(|v| *v).await;
+}
+
+fn shutdown_event() -> Event {
+    Event::Error(ErrorEvent {
+        kind: "shutdown".into(),
+        detail: "the server is shutting down and the drain timeout has passed".into(),
+        t: None,
+    })
+}
+
+/// The encoded event stream as body chunks.
+pub fn body_stream(
+    events: mpsc::Receiver<Event>,
+    encoder: Encoder,
+    cancel: CancelOnDrop,
+    abort: watch::Receiver<bool>,
+) -> impl futures_util::Stream<Item = Result<Bytes, std::io::Error>> + Send {
+    let state = BodyState {
+        events,
+        encoder,
+        cancel,
+        abort,
+        started: false,
+        done: false,
+        pending_error: None,
+    };
+    futures_util::stream::unfold(state, |mut st| async move {
+        if let Some(e) = st.pending_error.take() {
+            st.done = true;
+            return Some((Err(e), st));
+        }
+        if st.done {
+            return None;
+        }
+        let mut out = Vec::new();
+        if !st.started {
+            st.started = true;
+            st.encoder.start(&mut out);
+        }
+        let next = tokio::select! {
+            biased;
+            () = aborted(&mut st.abort) => Next::Shutdown,
+            ev = st.events.recv() => Next::Event(ev),
+        };
+        let written = match next {
+            Next::Shutdown => {
+                st.cancel.0.store(true, Ordering::Relaxed);
+                st.done = true;
+                let r = st.encoder.event(&shutdown_event(), &mut out);
+                st.encoder.finish(&mut out);
+                r
+            }
+            Next::Event(None) => {
+                st.done = true;
+                st.encoder.finish(&mut out);
+                Ok(())
+            }
+            Next::Event(Some(ev)) => {
+                let mut r = st.encoder.event(&ev, &mut out);
+                while r.is_ok() && out.len() < CHUNK_BYTES {
+                    match st.events.try_recv() {
+                        Ok(ev) => r = st.encoder.event(&ev, &mut out),
+                        Err(_) => break,
+                    }
+                }
+                r
+            }
+        };
+        if let Err(Unrepresentable(e)) = written {
+            st.pending_error = Some(std::io::Error::other(format!(
+                "the run ended with an error ({}): {}",
+                e.kind, e.detail
+            )));
+        }
+        Some((Ok(Bytes::from(out)), st))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    //! The transport on its own: a synthetic job stands in for the numerics.
+    use super::*;
+    use crate::events::SampleEvent;
+    use futures_util::StreamExt;
+    use std::time::{Duration, Instant};
+    use tokio::sync::Semaphore;
+
+    fn sample(t: f64) -> Event {
+        Event::Sample(SampleEvent {
+            t,
+            exact: vec![t],
+            direct: None,
+            far_track_n: None,
+        })
+    }
+
+    fn start(metrics: &Arc<Metrics>, control: Control, samples: usize) -> mpsc::Receiver<Event> {
+        let permit = Arc::new(Semaphore::new(1)).try_acquire_owned().unwrap();
+        spawn_computation(Arc::clone(metrics), permit, 4, control, move |c, sink| {
+            for k in 0..samples {
+                if c.cancel.load(Ordering::Relaxed) || sink(sample(k as f64)).is_break() {
+                    return Outcome::Cancelled;
+                }
+            }
+            Outcome::Completed { verdict: None }
+        })
+    }
+
+    async fn wait_idle(metrics: &Metrics) -> bool {
+        let until = Instant::now() + Duration::from_secs(5);
+        while metrics.runs_in_flight() != 0 && Instant::now() < until {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        metrics.runs_in_flight() == 0
+    }
+
+    #[tokio::test]
+    async fn a_dropped_body_stops_the_computation() {
+        let metrics = Arc::new(Metrics::default());
+        let control = Control::unlimited();
+        let (_tx, abort) = watch::channel(false);
+        let events = start(&metrics, control.clone(), usize::MAX);
+        let encoder = Encoder::new(Format::Ndjson, vec!["x".into()], false);
+        let mut body = Box::pin(body_stream(
+            events,
+            encoder,
+            CancelOnDrop(Arc::clone(&control.cancel)),
+            abort,
+        ));
+        assert!(body.next().await.is_some());
+        drop(body);
+        assert!(wait_idle(&metrics).await, "the computation kept running");
+        assert!(metrics.render().contains("outcome=\"cancelled\"} 1"));
+    }
+
+    #[tokio::test]
+    async fn shutdown_ends_the_stream_with_an_error_event() {
+        let metrics = Arc::new(Metrics::default());
+        let control = Control::unlimited();
+        let (tx, abort) = watch::channel(false);
+        let events = start(&metrics, control.clone(), usize::MAX);
+        let encoder = Encoder::new(Format::Ndjson, vec!["x".into()], false);
+        let body = body_stream(
+            events,
+            encoder,
+            CancelOnDrop(Arc::clone(&control.cancel)),
+            abort,
+        );
+        tokio::spawn(async move {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+            tx.send_replace(true);
+        });
+        let chunks: Vec<Bytes> = body.map(|c| c.unwrap()).collect().await;
+        let text = String::from_utf8(chunks.concat()).unwrap();
+        let last = text.lines().last().unwrap();
+        assert!(last.contains("\"kind\":\"shutdown\""), "{last}");
+        assert!(wait_idle(&metrics).await);
+    }
+
+    #[tokio::test]
+    async fn a_completed_job_ends_the_stream_and_counts_samples() {
+        let metrics = Arc::new(Metrics::default());
+        let control = Control::unlimited();
+        let (_tx, abort) = watch::channel(false);
+        let events = start(&metrics, control.clone(), 1000);
+        let encoder = Encoder::new(Format::Json, vec!["x".into()], false);
+        let body = body_stream(
+            events,
+            encoder,
+            CancelOnDrop(Arc::clone(&control.cancel)),
+            abort,
+        );
+        let chunks: Vec<Bytes> = body.map(|c| c.unwrap()).collect().await;
+        let doc: serde_json::Value = serde_json::from_slice(&chunks.concat()).unwrap();
+        assert_eq!(doc["events"].as_array().map(Vec::len), Some(1000));
+        assert!(wait_idle(&metrics).await);
+        assert!(metrics
+            .render()
+            .contains("excavator_dyn_samples_streamed_total 1000"));
+    }
+}
