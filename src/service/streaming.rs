@@ -192,6 +192,8 @@ struct BodyState {
     pending_error: Option<std::io::Error>,
 }
 
+// A transient value on the stack, one per chunk: boxing the event would cost more.
+#[allow(clippy::large_enum_variant)]
 enum Next {
     Event(Option<Event>),
     Shutdown,
