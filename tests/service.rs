@@ -674,6 +674,38 @@ async fn a_busy_server_refuses_with_503_and_retry_after() {
 }
 
 #[tokio::test]
+async fn a_client_that_stops_reading_loses_its_run_at_the_wall_time_limit() {
+    let s = start(Config {
+        max_concurrent_runs: 1,
+        limits: Limits {
+            max_wall_time_s: 0.5,
+            ..Limits::default()
+        },
+        ..Config::default()
+    })
+    .await;
+    let mut r = s.post("/v1/runs", &long_run(), None).await;
+    assert!(r.chunk().await.unwrap().is_some());
+    // Not reading: the socket buffers and the channel fill, the computation waits, and
+    // past the deadline (plus one second of grace) it gives its permit back.
+    eventually("the permit came back", Duration::from_secs(10), || {
+        s.handle.runs_in_flight() == 0
+    })
+    .await;
+    let mut tail = Vec::new();
+    while let Some(c) = r.chunk().await.unwrap() {
+        tail.extend_from_slice(&c);
+        if tail.len() > 1 << 16 {
+            tail.drain(..tail.len() - 4096);
+        }
+    }
+    let text = String::from_utf8_lossy(&tail);
+    let last: Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(last["event"], "error", "{last}");
+    assert_eq!(last["kind"], "wall-time");
+}
+
+#[tokio::test]
 async fn shutdown_ends_open_streams_after_the_drain_timeout() {
     let s = start(Config {
         drain_timeout: Duration::from_millis(300),

@@ -23,11 +23,17 @@ use std::ops::ControlFlow;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use tokio::sync::{mpsc, watch, OwnedSemaphorePermit};
+use std::time::Duration;
+use tokio::sync::mpsc::error::SendTimeoutError;
+use tokio::sync::{mpsc, oneshot, watch, OwnedSemaphorePermit};
 
 /// Bytes gathered into one body chunk when events are already waiting (events that are
 /// not yet computed are never waited for: each chunk goes out as soon as it exists).
 const CHUNK_BYTES: usize = 32 * 1024;
+
+/// How long past the run's deadline a full channel may stay full before the reader counts
+/// as stalled (the pipeline's own `wall-time` event must still get through).
+const STALL_GRACE: Duration = Duration::from_secs(1);
 
 /// What to compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -116,27 +122,55 @@ pub fn respond(
     Ok(response)
 }
 
+/// The two channels from a computation to its response body.
+pub struct Events {
+    /// The events in order; bounded, so a slow reader slows the computation.
+    pub stream: mpsc::Receiver<Event>,
+    /// An `error` event that ends the stream when the computation could not send it
+    /// through the full channel (the reader stalled past the wall-time limit, or a panic):
+    /// it never waits for the reader, so the permit is never held by a stalled client.
+    pub last: oneshot::Receiver<Event>,
+}
+
 /// Start `job` on the blocking pool with its sink feeding a bounded channel. The permit
-/// and the in-flight count are held until the job returns.
+/// and the in-flight count are held until the job returns; a reader that stalls past the
+/// run's deadline ends it (`wall-time`), so that it cannot hold the permit forever.
 pub fn spawn_computation<F>(
     metrics: Arc<Metrics>,
     permit: OwnedSemaphorePermit,
     capacity: usize,
     control: Control,
     job: F,
-) -> mpsc::Receiver<Event>
+) -> Events
 where
     F: FnOnce(&Control, &mut Sink<'_>) -> Outcome + Send + 'static,
 {
-    let (tx, rx) = mpsc::channel::<Event>(capacity.max(1));
+    let (tx, stream) = mpsc::channel::<Event>(capacity.max(1));
+    let (last_tx, last) = oneshot::channel::<Event>();
     let span = tracing::Span::current();
+    let runtime = tokio::runtime::Handle::current();
     tokio::task::spawn_blocking(move || {
         let _entered = span.enter();
         let _permit = permit;
         let guard = metrics.run_started();
+        let mut stalled = false;
         let mut sink = |ev: Event| {
             let is_sample = matches!(ev, Event::Sample(_));
-            if tx.blocking_send(ev).is_err() {
+            let sent = match control.deadline {
+                None => tx.blocking_send(ev).is_ok(),
+                Some(d) => {
+                    let wait = d.saturating_duration_since(std::time::Instant::now()) + STALL_GRACE;
+                    match runtime.block_on(tx.send_timeout(ev, wait)) {
+                        Ok(()) => true,
+                        Err(SendTimeoutError::Timeout(_)) => {
+                            stalled = true;
+                            false
+                        }
+                        Err(SendTimeoutError::Closed(_)) => false,
+                    }
+                }
+            };
+            if !sent {
                 return ControlFlow::Break(());
             }
             if is_sample {
@@ -149,6 +183,20 @@ where
             Ok(Outcome::Completed { .. }) => RunEnd::Completed,
             Ok(Outcome::Failed(e)) => {
                 tracing::warn!(kind = %e.kind, detail = %e.detail, "run failed");
+                if stalled {
+                    let _ = last_tx.send(Event::Error(e));
+                }
+                RunEnd::Failed
+            }
+            Ok(Outcome::Cancelled) if stalled => {
+                tracing::warn!("run stopped: the client stopped reading past the wall-time limit");
+                let _ = last_tx.send(Event::Error(ErrorEvent {
+                    kind: "wall-time".into(),
+                    detail: "the client did not read the stream within the limit \
+                             max_wall_time_s; the run was stopped"
+                        .into(),
+                    t: None,
+                }));
                 RunEnd::Failed
             }
             Ok(Outcome::Cancelled) => {
@@ -158,7 +206,7 @@ where
             Err(p) => {
                 let msg = panic_message(p.as_ref());
                 tracing::error!(panic = %msg, "computation panicked mid-stream");
-                let _ = tx.blocking_send(Event::Error(ErrorEvent {
+                let _ = last_tx.send(Event::Error(ErrorEvent {
                     kind: "internal".into(),
                     detail: format!("an internal error stopped the computation: {msg}"),
                     t: None,
@@ -168,7 +216,7 @@ where
         };
         guard.finish(end);
     });
-    rx
+    Events { stream, last }
 }
 
 /// Sets the computation's cancel flag when the response body is dropped, whether it
@@ -182,7 +230,7 @@ impl Drop for CancelOnDrop {
 }
 
 struct BodyState {
-    events: mpsc::Receiver<Event>,
+    events: Events,
     encoder: Encoder,
     cancel: CancelOnDrop,
     abort: watch::Receiver<bool>,
@@ -214,7 +262,7 @@ fn shutdown_event() -> Event {
 
 /// The encoded event stream as body chunks.
 pub fn body_stream(
-    events: mpsc::Receiver<Event>,
+    events: Events,
     encoder: Encoder,
     cancel: CancelOnDrop,
     abort: watch::Receiver<bool>,
@@ -244,7 +292,7 @@ pub fn body_stream(
         let next = tokio::select! {
             biased;
             () = aborted(&mut st.abort) => Next::Shutdown,
-            ev = st.events.recv() => Next::Event(ev),
+            ev = st.events.stream.recv() => Next::Event(ev),
         };
         let written = match next {
             Next::Shutdown => {
@@ -256,13 +304,18 @@ pub fn body_stream(
             }
             Next::Event(None) => {
                 st.done = true;
+                // The computation has returned: its last word, if any, is already there.
+                let r = match st.events.last.try_recv() {
+                    Ok(ev) => st.encoder.event(&ev, &mut out),
+                    Err(_) => Ok(()),
+                };
                 st.encoder.finish(&mut out);
-                Ok(())
+                r
             }
             Next::Event(Some(ev)) => {
                 let mut r = st.encoder.event(&ev, &mut out);
                 while r.is_ok() && out.len() < CHUNK_BYTES {
-                    match st.events.try_recv() {
+                    match st.events.stream.try_recv() {
                         Ok(ev) => r = st.encoder.event(&ev, &mut out),
                         Err(_) => break,
                     }
@@ -298,7 +351,7 @@ mod tests {
         })
     }
 
-    fn start(metrics: &Arc<Metrics>, control: Control, samples: usize) -> mpsc::Receiver<Event> {
+    fn start(metrics: &Arc<Metrics>, control: Control, samples: usize) -> Events {
         let permit = Arc::new(Semaphore::new(1)).try_acquire_owned().unwrap();
         spawn_computation(Arc::clone(metrics), permit, 4, control, move |c, sink| {
             for k in 0..samples {
