@@ -154,3 +154,45 @@ impl TryFrom<ServeArgs> for Config {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        serve: ServeArgs,
+    }
+
+    fn config(args: &[&str]) -> Result<Config, String> {
+        let cli = Cli::try_parse_from(std::iter::once("serve").chain(args.iter().copied()))
+            .map_err(|e| e.to_string())?;
+        Config::try_from(cli.serve)
+    }
+
+    #[test]
+    fn flags_become_a_checked_config() {
+        let c = config(&[
+            "--api-key",
+            "a, b",
+            "--api-key",
+            "c",
+            "--max-samples",
+            "10",
+            "--max-concurrent-runs",
+            "3",
+            "--drain-timeout-s",
+            "0.5",
+        ])
+        .unwrap();
+        assert_eq!(c.api_keys, ["a", "b", "c"]);
+        assert_eq!(c.limits.max_samples, 10);
+        assert_eq!(c.max_concurrent_runs, 3);
+        assert_eq!(c.drain_timeout, Duration::from_millis(500));
+        assert!(config(&["--max-concurrent-runs", "0"]).is_err());
+        assert!(config(&["--max-wall-time-s", "-1"]).is_err());
+        assert!(config(&["--drain-timeout-s", "NaN"]).is_err());
+    }
+}

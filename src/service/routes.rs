@@ -49,7 +49,8 @@ pub fn router(state: Arc<AppState>) -> Router {
                 .make_span_with(request_span)
                 .on_request(())
                 .on_response(log_response)
-                .on_eos(log_end_of_stream),
+                .on_eos(log_end_of_stream)
+                .on_failure(log_failure),
         )
         .layer(SetRequestIdLayer::new(
             HeaderName::from_static(REQUEST_ID),
@@ -103,6 +104,16 @@ fn log_response<B>(res: &Response<B>, latency: Duration, _span: &Span) {
         duration_s = latency.as_secs_f64(),
         "response"
     );
+}
+
+/// 5xx responses (503 for capacity is routine, hence a warning) and bodies that ended
+/// abnormally (a CSV stream of a failed run).
+fn log_failure(
+    failure: tower_http::classify::ServerErrorsFailureClass,
+    latency: Duration,
+    _span: &Span,
+) {
+    tracing::warn!(%failure, duration_s = latency.as_secs_f64(), "failed");
 }
 
 fn log_end_of_stream(_trailers: Option<&axum::http::HeaderMap>, total: Duration, _span: &Span) {
