@@ -46,6 +46,35 @@ pub enum Command {
         /// Request JSON file, or - for standard input.
         file: String,
     },
+    /// Run a parameter sweep (FILE, or - for stdin): NDJSON `sweep`, `case` × N, `sweep_summary`.
+    Sweep {
+        /// Sweep request JSON file, or - for standard input.
+        file: String,
+        /// Evaluate only every N-th case starting at I (e.g. 0/4), overriding the request.
+        #[arg(long)]
+        shard: Option<crate::sweep::Shard>,
+        /// Worker threads (default: the number of CPUs).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// Reconstruct θ from a measured run (paper §4.2): CSV (header row, time first) or a JSON
+    /// series {"t": [...], "c1": [...], ...}; NDJSON `measurement`, `sample` × N, `summary`.
+    Measure {
+        /// Measurement file (.csv or .json), or - for standard input.
+        file: String,
+        /// The machine: a run request or an excavator model JSON (default: the embedded one).
+        #[arg(long)]
+        model: Option<String>,
+        /// a1: sensor position along the footprint [m] (eq. 20; default 0).
+        #[arg(long)]
+        sensor_a1: Option<f64>,
+        /// L: track footprint length [m] (default: the machine's bearing length).
+        #[arg(long)]
+        footprint_length: Option<f64>,
+        /// Also simulate the same machine and pose and report measured/simulated ratios.
+        #[arg(long)]
+        simulate: bool,
+    },
     /// Print the run request of the embedded 16 t machine.
     Example {
         /// Oil temperature [°C] (the paper's cases: 80 and 90).
@@ -89,12 +118,12 @@ fn prepare(file: &str) -> Result<pipeline::Prepared, ExitCode> {
     })
 }
 
-/// Write events as NDJSON to stdout, flushing each line; a closed pipe stops the run.
-fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
+/// Write values as NDJSON to stdout, flushing each line; a closed pipe stops the run.
+fn ndjson_writer<T: serde::Serialize>() -> impl FnMut(&T) -> ControlFlow<()> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    move |ev: Event| {
-        let ok = serde_json::to_writer(&mut out, &ev).is_ok()
+    move |ev: &T| {
+        let ok = serde_json::to_writer(&mut out, ev).is_ok()
             && out.write_all(b"\n").is_ok()
             && out.flush().is_ok();
         if ok {
@@ -103,6 +132,64 @@ fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
             ControlFlow::Break(())
         }
     }
+}
+
+fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
+    let mut write = ndjson_writer::<Event>();
+    move |ev: Event| write(&ev)
+}
+
+/// Build a measurement from the CLI's pieces; refusals print the problem document.
+fn measure_request(
+    file: &str,
+    model: Option<&str>,
+    a1: Option<f64>,
+    footprint: Option<f64>,
+    simulate: bool,
+) -> Result<crate::measure::PreparedMeasurement, ExitCode> {
+    use crate::measure::{parse_csv, PreparedMeasurement, SensorGeometry, Series};
+    let fail = |e: InputError| {
+        print_problem(&e);
+        ExitCode::from(2)
+    };
+    let bytes = read_input(file).map_err(|e| {
+        eprintln!("excavator-dyn: {e}");
+        ExitCode::from(2)
+    })?;
+    let text = String::from_utf8_lossy(&bytes);
+    let series = if text.trim_start().starts_with('{') {
+        let mut cols: std::collections::BTreeMap<String, Vec<f64>> =
+            crate::model::request::parse_json(&bytes).map_err(fail)?;
+        let t = cols.remove("t").ok_or_else(|| {
+            fail(InputError::Invalid(vec![crate::error::Violation::new(
+                "/t",
+                "a time column `t` [s] is required",
+            )]))
+        })?;
+        crate::measure::check_series(Series { t, channels: cols }, "").map_err(fail)?
+    } else {
+        parse_csv(&text).map_err(fail)?
+    };
+    let model = match model {
+        None => None,
+        Some(path) => {
+            let bytes = read_input(path).map_err(|e| {
+                eprintln!("excavator-dyn: {e}");
+                ExitCode::from(2)
+            })?;
+            // A whole run request, or just its model.
+            match RunRequest::parse(&bytes) {
+                Ok(r) => Some(r.model),
+                Err(_) => Some(crate::model::request::parse_json(&bytes).map_err(fail)?),
+            }
+        }
+    };
+    let sensor = SensorGeometry {
+        a1_m: a1.unwrap_or(0.0),
+        footprint_length_m: footprint,
+    };
+    PreparedMeasurement::new(series, model, None, sensor, simulate, &Limits::default())
+        .map_err(fail)
 }
 
 fn exit_for(outcome: Outcome) -> ExitCode {
@@ -138,6 +225,60 @@ pub fn main_with(cli: Cli) -> ExitCode {
         },
         Command::Validate { file } => match prepare(&file) {
             Ok(_) => ExitCode::SUCCESS,
+            Err(code) => code,
+        },
+        Command::Sweep { file, shard, jobs } => {
+            let bytes = match read_input(&file) {
+                Ok(b) => b,
+                Err(e) => {
+                    eprintln!("excavator-dyn: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let sweep = match crate::sweep::prepare(&bytes, &Limits::default(), shard) {
+                Ok(s) => s,
+                Err(e) => {
+                    print_problem(&e);
+                    return ExitCode::from(2);
+                }
+            };
+            let workers =
+                jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let control = Control::unlimited();
+            let mut failed = false;
+            let mut verdict_failed = false;
+            let mut write = ndjson_writer();
+            let outcome = sweep.run(workers, &control, &mut |ev| {
+                if let crate::sweep::SweepEvent::SweepSummary(s) = &ev {
+                    failed = s.failed > 0;
+                    verdict_failed = s.verdict_failed > 0;
+                }
+                write(&ev)
+            });
+            match outcome {
+                Outcome::Completed { .. } if failed => ExitCode::from(1),
+                Outcome::Completed { .. } if verdict_failed => ExitCode::from(3),
+                Outcome::Completed { .. } => ExitCode::SUCCESS,
+                _ => ExitCode::from(1),
+            }
+        }
+        Command::Measure {
+            file,
+            model,
+            sensor_a1,
+            footprint_length,
+            simulate,
+        } => match measure_request(
+            &file,
+            model.as_deref(),
+            sensor_a1,
+            footprint_length,
+            simulate,
+        ) {
+            Ok(m) => {
+                let mut write = ndjson_writer();
+                exit_for(m.run(&mut |ev| write(&ev)))
+            }
             Err(code) => code,
         },
         Command::Example {

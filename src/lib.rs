@@ -15,12 +15,14 @@ pub mod cli;
 pub mod error;
 pub mod events;
 pub mod examples;
+pub mod measure;
 pub mod model;
 pub mod pipeline;
 pub mod problem;
 pub mod report;
 pub mod service;
 pub mod solutions;
+pub mod sweep;
 pub mod system;
 
 /// The version of the request/event contract. Echoed in every `run` event.
