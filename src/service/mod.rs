@@ -26,6 +26,7 @@ mod metrics;
 pub mod openapi;
 mod routes;
 mod streaming;
+mod studies;
 
 pub use config::{Config, LogFormat, ServeArgs};
 pub use handlers::{ExampleLink, Health};

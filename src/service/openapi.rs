@@ -121,6 +121,22 @@ fn stream_response(event_ref: &Value, csv: bool) -> Value {
     })
 }
 
+/// A sweep's or a measurement's stream: NDJSON, or one JSON document.
+fn study_response(event_ref: &Value, order: &str) -> Value {
+    json!({
+        "description": format!("The events in order: {order}."),
+        "headers": { "x-request-id": { "$ref": "#/components/headers/RequestId" } },
+        "content": {
+            NDJSON: { "schema": event_ref },
+            JSON: { "schema": {
+                "type": "object",
+                "required": ["events"],
+                "properties": { "events": { "type": "array", "items": event_ref } }
+            }}
+        }
+    })
+}
+
 /// The OpenAPI document for a server with these limits.
 pub fn document(limits: &Limits) -> Value {
     let mut c = Components::new();
@@ -130,6 +146,10 @@ pub fn document(limits: &Limits) -> Value {
     let limits_ref = c.schema::<Limits>();
     let examples_ref = c.schema::<Vec<ExampleLink>>();
     let health_ref = c.schema::<Health>();
+    let sweep_ref = c.schema::<crate::sweep::SweepRequest>();
+    let sweep_event = c.schema::<crate::sweep::SweepEvent>();
+    let measure_ref = c.schema::<crate::measure::MeasurementRequest>();
+    let measure_event = c.schema::<crate::measure::MeasureEvent>();
     let limits_value = serde_json::to_value(limits).unwrap_or(Value::Null);
     let limit_text = limits_text(limits);
 
@@ -189,7 +209,7 @@ pub fn document(limits: &Limits) -> Value {
             "responses": refused(&[
                 ("200", stream_response(&event, false)),
                 ("406", not_acceptable),
-                ("503", busy),
+                ("503", busy.clone()),
             ])
         }},
         "/v1/validate": { "post": {
@@ -202,6 +222,37 @@ pub fn document(limits: &Limits) -> Value {
                     "description": "The request is valid and within the limits.",
                     "headers": { "x-request-id": { "$ref": "#/components/headers/RequestId" } }
                 })),
+            ])
+        }},
+        "/v1/sweeps": { "post": {
+            "operationId": "sweep",
+            "summary": "Parameter sweep: the Cartesian product of values at JSON pointers into a base run",
+            "description": format!("Every case is validated before the stream starts. Cases run \
+                in parallel on the run slots free at the start; one `case` event per case as it \
+                finishes (with its index), then `sweep_summary` with the ranges. At most {} \
+                cases. `shard` evaluates every N-th case from I.", limits.max_sweep_cases),
+            "security": security,
+            "requestBody": { "required": true, "content": { JSON: { "schema": sweep_ref } } },
+            "responses": refused(&[
+                ("200", study_response(&sweep_event, "`sweep`, `case` × N, `sweep_summary`")),
+                ("406", p("No offered media type satisfies `Accept`.")),
+                ("503", busy.clone()),
+            ])
+        }},
+        "/v1/measurements": { "post": {
+            "operationId": "measure",
+            "summary": "Measured run: sensor channels (paper Table 2) back to generalized coordinates",
+            "description": "θ0, θ1 by eq. 20, θ2 from c2, θ3…θ5 by inverting the cylinder \
+                length functions; cylinder forces from chamber pressures; indicators per \
+                coordinate and, with `simulate`, the ratios to a simulation of the same machine. \
+                Bad data (no time column, non-increasing time, NaN, unknown channel, a length \
+                outside the stroke) is a 422 naming the row and column.",
+            "security": security,
+            "requestBody": { "required": true, "content": { JSON: { "schema": measure_ref } } },
+            "responses": refused(&[
+                ("200", study_response(&measure_event, "`measurement`, `sample` × N, `summary`")),
+                ("406", p("No offered media type satisfies `Accept`.")),
+                ("503", busy.clone()),
             ])
         }},
         "/v1/examples": { "get": {

@@ -1,6 +1,6 @@
 //! Every route and layer of the service, in one place, top to bottom.
 
-use super::{auth, handlers, metrics, AppState};
+use super::{auth, handlers, metrics, studies, AppState};
 use axum::extract::{DefaultBodyLimit, MatchedPath};
 use axum::http::{header, HeaderName, HeaderValue, Method, Request, Response};
 use axum::middleware::from_fn_with_state;
@@ -23,6 +23,8 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/v1/runs", post(handlers::run))
         .route("/v1/modes", post(handlers::modes))
         .route("/v1/validate", post(handlers::validate))
+        .route("/v1/sweeps", post(studies::sweeps))
+        .route("/v1/measurements", post(studies::measurements))
         .route("/v1/examples", get(handlers::examples))
         .route("/v1/examples/{name}", get(handlers::example))
         .route("/v1/limits", get(handlers::limits))
@@ -36,6 +38,7 @@ pub fn router(state: Arc<AppState>) -> Router {
 
     // Layers wrap what is above them: the last one added sees the request first.
     v1.merge(open)
+        .merge(crate::web::routes())
         .fallback(handlers::not_found)
         .method_not_allowed_fallback(handlers::method_not_allowed)
         .layer(DefaultBodyLimit::max(state.config.limits.max_body_bytes))

@@ -1,0 +1,155 @@
+//! `POST /v1/sweeps` and `POST /v1/measurements`: the same streaming discipline as a run
+//! (validated before the response starts, computed on the blocking pool under run permits,
+//! a bounded channel to the body, cancelled when the client goes away), for the two
+//! study kinds whose events are not a run's. NDJSON, or one JSON document.
+
+use super::error::ApiError;
+use super::handlers::JsonBody;
+use super::media::{self, Format};
+use super::streaming::{blocking, CancelOnDrop};
+use super::AppState;
+use crate::measure::PreparedMeasurement;
+use crate::pipeline::{Control, Outcome};
+use crate::sweep;
+use axum::body::Body;
+use axum::extract::State;
+use axum::http::{header, HeaderMap, HeaderValue};
+use axum::response::{IntoResponse, Response};
+use bytes::Bytes;
+use serde::Serialize;
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use tokio::sync::{mpsc, OwnedSemaphorePermit};
+
+const STUDY_FORMATS: &[Format] = &[Format::Ndjson, Format::Json];
+
+/// Take one run permit (503 when none is free) and as many more as are free right now, up
+/// to `wanted`: a sweep runs its cases in parallel within the service's concurrency limit.
+fn permits(state: &Arc<AppState>, wanted: usize) -> Result<Vec<OwnedSemaphorePermit>, ApiError> {
+    if state.shutdown.is_draining() {
+        return Err(ApiError::ShuttingDown);
+    }
+    let first = Arc::clone(&state.permits)
+        .try_acquire_owned()
+        .map_err(|_| {
+            state.metrics.rejected_for_capacity();
+            ApiError::AtCapacity {
+                max_concurrent_runs: state.config.max_concurrent_runs,
+            }
+        })?;
+    let mut held = vec![first];
+    while held.len() < wanted.max(1) {
+        match Arc::clone(&state.permits).try_acquire_owned() {
+            Ok(p) => held.push(p),
+            Err(_) => break,
+        }
+    }
+    Ok(held)
+}
+
+/// Stream what `job` emits as NDJSON lines, or gather it into `{"events":[…]}`.
+fn respond<E, F>(
+    state: &Arc<AppState>,
+    held: Vec<OwnedSemaphorePermit>,
+    format: Format,
+    job: F,
+) -> Response
+where
+    E: Serialize,
+    F: FnOnce(usize, &Control, &mut dyn FnMut(E) -> ControlFlow<()>) -> Outcome + Send + 'static,
+{
+    let control = Control::new(state.config.limits.max_wall_time_s);
+    let cancel = CancelOnDrop(Arc::clone(&control.cancel));
+    let (tx, rx) = mpsc::channel::<Bytes>(state.config.channel_capacity.max(1));
+    let metrics = Arc::clone(&state.metrics);
+    let span = tracing::Span::current();
+    tokio::task::spawn_blocking(move || {
+        let _entered = span.enter();
+        let workers = held.len();
+        let _held = held;
+        let guard = metrics.run_started();
+        let mut first = true;
+        let mut sink = |ev: E| {
+            let mut line = Vec::with_capacity(256);
+            if format == Format::Json {
+                line.extend_from_slice(if first { b"{\"events\":[" } else { b"," });
+            }
+            first = false;
+            if serde_json::to_writer(&mut line, &ev).is_err() {
+                return ControlFlow::Break(());
+            }
+            if format == Format::Ndjson {
+                line.push(b'\n');
+            }
+            match tx.blocking_send(Bytes::from(line)) {
+                Ok(()) => ControlFlow::Continue(()),
+                Err(_) => ControlFlow::Break(()),
+            }
+        };
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            job(workers, &control, &mut sink)
+        }));
+        if format == Format::Json {
+            let close: &[u8] = if first { b"{\"events\":[]}" } else { b"]}" };
+            let _ = tx.blocking_send(Bytes::from_static(close));
+        }
+        guard.finish(match outcome {
+            Ok(Outcome::Completed { .. }) => super::metrics::RunEnd::Completed,
+            Ok(Outcome::Failed(_)) => super::metrics::RunEnd::Failed,
+            Ok(Outcome::Cancelled) => super::metrics::RunEnd::Cancelled,
+            Err(_) => super::metrics::RunEnd::Panicked,
+        });
+    });
+    // The body holds the cancel guard: dropping it (client gone) stops the computation.
+    let body = futures_util::stream::unfold((rx, cancel), |(mut rx, cancel)| async move {
+        rx.recv()
+            .await
+            .map(|b| (Ok::<_, std::io::Error>(b), (rx, cancel)))
+    });
+    let mut response = Body::from_stream(body).into_response();
+    let headers = response.headers_mut();
+    headers.insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(format.media_type()),
+    );
+    headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
+    headers.insert("x-accel-buffering", HeaderValue::from_static("no"));
+    response
+}
+
+/// `POST /v1/sweeps`: one `case` event per case as each finishes, then `sweep_summary`.
+pub async fn sweeps(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    let format = media::negotiate(headers.get(header::ACCEPT), STUDY_FORMATS)?;
+    let limits = state.config.limits.clone();
+    let prepared = blocking(move || sweep::prepare(&body, &limits, None))
+        .await?
+        .map_err(ApiError::from)?;
+    let held = permits(&state, prepared.cases.len())?;
+    Ok(respond(
+        &state,
+        held,
+        format,
+        move |workers, control, sink| prepared.run(workers, control, sink),
+    ))
+}
+
+/// `POST /v1/measurements`: the reconstructed coordinates of a measured run.
+pub async fn measurements(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    let format = media::negotiate(headers.get(header::ACCEPT), STUDY_FORMATS)?;
+    let limits = state.config.limits.clone();
+    let prepared = blocking(move || PreparedMeasurement::parse(&body, &limits))
+        .await?
+        .map_err(ApiError::from)?;
+    let held = permits(&state, 1)?;
+    Ok(respond(&state, held, format, move |_, _, sink| {
+        prepared.run(sink)
+    }))
+}
