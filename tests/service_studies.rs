@@ -143,6 +143,9 @@ async fn measurement_reconstructs_and_refuses_bad_rows() {
     assert_eq!(r.status(), StatusCode::PAYLOAD_TOO_LARGE);
 }
 
+/// (name, content type, body, expected status, pointer an error must start with).
+type Case = (String, String, Vec<u8>, u16, Option<String>);
+
 /// At least 60 hostile or malformed requests (tests/hostile/corpus.json) plus generated
 /// ones (deep nesting, a 10 MB string, a 2 MB body): each gets the documented 4xx problem
 /// document on every POST endpoint, and the server keeps answering.
@@ -152,7 +155,7 @@ async fn hostile_corpus_gets_problem_documents() {
     let corpus: Vec<Value> =
         serde_json::from_str(include_str!("hostile/corpus.json")).expect("corpus parses");
     assert!(corpus.len() >= 60, "{} cases", corpus.len());
-    let mut cases: Vec<(String, String, Vec<u8>, u16, Option<String>)> = corpus
+    let mut cases: Vec<Case> = corpus
         .iter()
         .map(|c| {
             (
