@@ -18,8 +18,9 @@ if ! command -v schemathesis >/dev/null 2>&1; then
     python3 -m pip install --quiet 'schemathesis>=4,<5'
 fi
 
-cargo build --release --locked --bin excavator-dyn
-bin=target/release/excavator-dyn
+# Use the binary .ci/run's one release build made; build it only when it is missing.
+bin=${EXCAVATOR_DYN_BIN:-target/release/excavator-dyn}
+[ -x "$bin" ] || cargo build --release --locked --bin excavator-dyn
 
 log=$(mktemp)
 "$bin" serve --addr 127.0.0.1:0 --log-format json \
