@@ -248,6 +248,30 @@ pub fn prepare(
     })?;
     let base = serde_json::to_value(&base).unwrap_or(req.base);
     let pointers: Vec<String> = req.vary.keys().cloned().collect();
+    // Count before expanding anything: a range's `steps` comes from the client.
+    let total = req
+        .vary
+        .values()
+        .map(|v| match v {
+            Values::List(l) => l.len().max(1),
+            Values::Range(r) => r.steps.max(1),
+        })
+        .try_fold(1usize, |acc, k| acc.checked_mul(k))
+        .unwrap_or(usize::MAX);
+    if total > limits.max_sweep_cases {
+        return Err(InputError::Limit(vec![Violation::new(
+            "/vary",
+            format!(
+                "{} cases exceed the limit max_sweep_cases = {}",
+                if total == usize::MAX {
+                    "more than 2^64".to_string()
+                } else {
+                    total.to_string()
+                },
+                limits.max_sweep_cases
+            ),
+        )]));
+    }
     let lists: Vec<Vec<Value>> = req.vary.values().map(expand).collect();
     for (ptr, list) in pointers.iter().zip(&lists) {
         let at = format!("/vary/{}", pointer_token(ptr));
@@ -259,16 +283,6 @@ pub fn prepare(
                 bad.push(Violation::new(&at, "from/to must be finite and steps ≥ 1"));
             }
         }
-    }
-    let total = lists.iter().map(|l| l.len().max(1)).product::<usize>();
-    if total > limits.max_sweep_cases {
-        bad.push(Violation::new(
-            "/vary",
-            format!(
-                "{total} cases exceed the limit max_sweep_cases = {}",
-                limits.max_sweep_cases
-            ),
-        ));
     }
     if !bad.is_empty() {
         return Err(InputError::Invalid(bad));

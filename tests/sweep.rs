@@ -109,6 +109,17 @@ fn bad_sweeps_are_refused_with_pointers() {
             "/vary",
             "max_sweep_cases",
         ),
+        // Counted before anything is expanded: no 6·10¹⁶-element allocation.
+        (
+            r#"{"/sampling/t_end_s": {"from": 1, "to": 2, "steps": 63688327157236080}}"#,
+            "/vary",
+            "max_sweep_cases",
+        ),
+        (
+            r#"{"/a": {"from": 1, "to": 2, "steps": 4294967296}, "/b": {"from": 1, "to": 2, "steps": 4294967296}}"#,
+            "/vary",
+            "more than 2^64",
+        ),
     ] {
         let body = format!(r#"{{"base": {base}, "vary": {vary}}}"#);
         let err = sweep::prepare(body.as_bytes(), &Limits::default(), None)
