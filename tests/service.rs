@@ -585,7 +585,10 @@ async fn first_byte_arrives_long_before_the_end() {
     let mut last = Vec::new();
     while let Some(c) = r.chunk().await.unwrap() {
         bytes += c.len();
-        last = c.to_vec();
+        last.extend_from_slice(&c);
+        if last.len() > 8192 {
+            last.drain(..last.len() - 4096);
+        }
     }
     let total = started.elapsed();
     let tail = String::from_utf8_lossy(&last);
@@ -825,7 +828,10 @@ async fn a_million_samples_stream_in_bounded_memory() {
     while let Some(c) = r.chunk().await.unwrap() {
         bytes += c.len();
         lines += c.iter().filter(|&&b| b == b'\n').count();
-        tail = c.to_vec();
+        tail.extend_from_slice(&c);
+        if tail.len() > 8192 {
+            tail.drain(..tail.len() - 4096);
+        }
         peak = peak.max(rss_kib(pid));
     }
     let elapsed = started.elapsed();
@@ -871,14 +877,19 @@ async fn sigterm_stops_the_binary_gracefully() {
         .status()
         .unwrap();
     assert!(killed.success());
+    // The last few KiB of the stream: the final event may arrive split over two reads.
     let mut tail = Vec::new();
     while let Ok(Some(c)) = r.chunk().await {
-        tail = c.to_vec();
+        tail.extend_from_slice(&c);
+        if tail.len() > 8192 {
+            tail.drain(..tail.len() - 4096);
+        }
         tokio::time::sleep(Duration::from_millis(1)).await;
     }
     assert!(
         String::from_utf8_lossy(&tail).contains("\"kind\":\"shutdown\""),
-        "the open stream ends with a shutdown error event"
+        "the open stream ends with a shutdown error event: {}",
+        String::from_utf8_lossy(&tail[tail.len().saturating_sub(300)..])
     );
     let started = Instant::now();
     let status = loop {

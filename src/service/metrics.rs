@@ -63,8 +63,9 @@ impl Metrics {
         self.runs_rejected_capacity.fetch_add(1, Ordering::Relaxed);
     }
 
-    pub fn sample_streamed(&self) {
-        self.samples_streamed.fetch_add(1, Ordering::Relaxed);
+    pub fn samples_streamed(&self, count: usize) {
+        self.samples_streamed
+            .fetch_add(count as u64, Ordering::Relaxed);
     }
 
     pub fn runs_in_flight(&self) -> i64 {

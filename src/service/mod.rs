@@ -141,6 +141,12 @@ pub async fn spawn(config: Config) -> std::io::Result<(SocketAddr, ServerHandle)
             let st = Arc::clone(&st);
             async move { st.shutdown.wait_draining().await }
         };
+        // Small event lines must not wait for the peer's delayed ACK (Nagle): no delay.
+        let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
+            if let Err(e) = tcp.set_nodelay(true) {
+                tracing::debug!("TCP_NODELAY not set: {e}");
+            }
+        });
         let server = axum::serve(listener, app)
             .with_graceful_shutdown(signal)
             .into_future();
@@ -169,7 +175,8 @@ pub async fn spawn(config: Config) -> std::io::Result<(SocketAddr, ServerHandle)
 
 fn init_tracing(format: LogFormat) {
     use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,diffsol=warn"));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr);

@@ -31,6 +31,11 @@ use tokio::sync::{mpsc, oneshot, watch, OwnedSemaphorePermit};
 /// not yet computed are never waited for: each chunk goes out as soon as it exists).
 const CHUNK_BYTES: usize = 32 * 1024;
 
+/// Samples handed to the response body at once, unless [`BATCH_AGE`] passes first: the
+/// first bytes still go out as soon as they exist, and a slow run still streams.
+const BATCH_EVENTS: usize = 64;
+const BATCH_AGE: Duration = Duration::from_millis(20);
+
 /// How long past the run's deadline a full channel may stay full before the reader counts
 /// as stalled (the pipeline's own `wall-time` event must still get through).
 const STALL_GRACE: Duration = Duration::from_secs(1);
@@ -125,7 +130,9 @@ pub fn respond(
 /// The two channels from a computation to its response body.
 pub struct Events {
     /// The events in order; bounded, so a slow reader slows the computation.
-    pub stream: mpsc::Receiver<Event>,
+    /// Events come in batches (see [`BATCH_EVENTS`]): one channel hand-over per batch
+    /// instead of per event keeps the hand-over off the profile.
+    pub stream: mpsc::Receiver<Vec<Event>>,
     /// An `error` event that ends the stream when the computation could not send it
     /// through the full channel (the reader stalled past the wall-time limit, or a panic):
     /// it never waits for the reader, so the permit is never held by a stalled client.
@@ -145,7 +152,7 @@ pub fn spawn_computation<F>(
 where
     F: FnOnce(&Control, &mut Sink<'_>) -> Outcome + Send + 'static,
 {
-    let (tx, stream) = mpsc::channel::<Event>(capacity.max(1));
+    let (tx, stream) = mpsc::channel::<Vec<Event>>(capacity.max(1));
     let (last_tx, last) = oneshot::channel::<Event>();
     let span = tracing::Span::current();
     let runtime = tokio::runtime::Handle::current();
@@ -154,31 +161,52 @@ where
         let _permit = permit;
         let guard = metrics.run_started();
         let mut stalled = false;
-        let mut sink = |ev: Event| {
-            let is_sample = matches!(ev, Event::Sample(_));
+        let metrics = &metrics;
+        let mut batch: Vec<Event> = Vec::with_capacity(BATCH_EVENTS);
+        let mut last_send = std::time::Instant::now();
+        let send = |batch: Vec<Event>, stalled: &mut bool| -> bool {
+            let samples = batch
+                .iter()
+                .filter(|e| matches!(e, Event::Sample(_)))
+                .count();
             let sent = match control.deadline {
-                None => tx.blocking_send(ev).is_ok(),
+                None => tx.blocking_send(batch).is_ok(),
                 Some(d) => {
                     let wait = d.saturating_duration_since(std::time::Instant::now()) + STALL_GRACE;
-                    match runtime.block_on(tx.send_timeout(ev, wait)) {
+                    match runtime.block_on(tx.send_timeout(batch, wait)) {
                         Ok(()) => true,
                         Err(SendTimeoutError::Timeout(_)) => {
-                            stalled = true;
+                            *stalled = true;
                             false
                         }
                         Err(SendTimeoutError::Closed(_)) => false,
                     }
                 }
             };
-            if !sent {
-                return ControlFlow::Break(());
+            if sent {
+                metrics.samples_streamed(samples);
             }
-            if is_sample {
-                metrics.sample_streamed();
+            sent
+        };
+        let mut sink = |ev: Event| {
+            // Samples are batched; any other event (headers, summary, error) goes out at
+            // once with what is before it, and so does a batch that is full or old.
+            let urgent = !matches!(ev, Event::Sample(_));
+            batch.push(ev);
+            if urgent || batch.len() >= BATCH_EVENTS || last_send.elapsed() >= BATCH_AGE {
+                last_send = std::time::Instant::now();
+                let full = std::mem::replace(&mut batch, Vec::with_capacity(BATCH_EVENTS));
+                if !send(full, &mut stalled) {
+                    return ControlFlow::Break(());
+                }
             }
             ControlFlow::Continue(())
         };
         let result = catch_unwind(AssertUnwindSafe(|| job(&control, &mut sink)));
+        drop(sink);
+        if !batch.is_empty() {
+            send(std::mem::take(&mut batch), &mut stalled);
+        }
         let end = match result {
             Ok(Outcome::Completed { .. }) => RunEnd::Completed,
             Ok(Outcome::Failed(e)) => {
@@ -243,7 +271,7 @@ struct BodyState {
 // A transient value on the stack, one per chunk: boxing the event would cost more.
 #[allow(clippy::large_enum_variant)]
 enum Next {
-    Event(Option<Event>),
+    Event(Option<Vec<Event>>),
     Shutdown,
 }
 
@@ -312,13 +340,20 @@ pub fn body_stream(
                 st.encoder.finish(&mut out);
                 r
             }
-            Next::Event(Some(ev)) => {
-                let mut r = st.encoder.event(&ev, &mut out);
-                while r.is_ok() && out.len() < CHUNK_BYTES {
-                    match st.events.stream.try_recv() {
-                        Ok(ev) => r = st.encoder.event(&ev, &mut out),
-                        Err(_) => break,
+            Next::Event(Some(batch)) => {
+                let mut r = Ok(());
+                let mut next = Some(batch);
+                while let Some(batch) = next.take() {
+                    for ev in &batch {
+                        r = st.encoder.event(ev, &mut out);
+                        if r.is_err() {
+                            break;
+                        }
                     }
+                    if r.is_err() || out.len() >= CHUNK_BYTES {
+                        break;
+                    }
+                    next = st.events.stream.try_recv().ok();
                 }
                 r
             }
