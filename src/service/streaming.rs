@@ -203,7 +203,6 @@ where
             ControlFlow::Continue(())
         };
         let result = catch_unwind(AssertUnwindSafe(|| job(&control, &mut sink)));
-        drop(sink);
         if !batch.is_empty() {
             send(std::mem::take(&mut batch), &mut stalled);
         }
