@@ -104,7 +104,7 @@ proptest! {
 
     #[test]
     fn mutated_requests_never_panic(seed in 0usize..SEEDS.len(), muts in prop::collection::vec(mutation(), 1..6)) {
-        let doc = muts.iter().fold(SEEDS[seed].as_bytes().to_vec(), |d, m| apply(d, m));
+        let doc = muts.iter().fold(SEEDS[seed].as_bytes().to_vec(), apply);
         check(&doc)?;
     }
 
