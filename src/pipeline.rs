@@ -275,36 +275,45 @@ impl Prepared {
         Ok((normal, complex, exact))
     }
 
+    /// The header events `run`, `system`, `modes`, `static`, and the analysis behind them;
+    /// `Err` carries the outcome when the stream ended there.
+    fn header(
+        &self,
+        sink: &mut Sink<'_>,
+    ) -> Result<(NormalModes, ComplexModes, ExactSolution), Outcome> {
+        fn send(sink: &mut Sink<'_>, ev: Event) -> Result<(), Outcome> {
+            if sink(ev).is_break() {
+                Err(Outcome::Cancelled)
+            } else {
+                Ok(())
+            }
+        }
+        send(sink, Event::Run(self.run_event()))?;
+        send(sink, Event::System(self.system_event()))?;
+        let (normal, complex, exact) = self.analyse().map_err(|e| fail(sink, e))?;
+        send(
+            sink,
+            Event::Modes(self.modes_event(&normal, &complex, &exact)),
+        )?;
+        send(sink, Event::Static(self.static_event()))?;
+        Ok((normal, complex, exact))
+    }
+
     /// `run`, `system`, `modes`, `static`: no time integration.
     pub fn modes(&self, sink: &mut Sink<'_>) -> Outcome {
-        emit!(sink, Event::Run(self.run_event()));
-        emit!(sink, Event::System(self.system_event()));
-        let (normal, complex, exact) = match self.analyse() {
-            Ok(v) => v,
-            Err(e) => return fail(sink, e),
-        };
-        emit!(
-            sink,
-            Event::Modes(self.modes_event(&normal, &complex, &exact))
-        );
-        emit!(sink, Event::Static(self.static_event()));
-        Outcome::Completed { verdict: None }
+        match self.header(sink) {
+            Ok(_) => Outcome::Completed { verdict: None },
+            Err(outcome) => outcome,
+        }
     }
 
     /// The whole run: the header events, every sample as soon as it exists, the summary.
     pub fn run(&self, control: &Control, sink: &mut Sink<'_>) -> Outcome {
         let started = Instant::now();
-        emit!(sink, Event::Run(self.run_event()));
-        emit!(sink, Event::System(self.system_event()));
-        let (normal, complex, mut exact) = match self.analyse() {
+        let (normal, complex, mut exact) = match self.header(sink) {
             Ok(v) => v,
-            Err(e) => return fail(sink, e),
+            Err(outcome) => return outcome,
         };
-        emit!(
-            sink,
-            Event::Modes(self.modes_event(&normal, &complex, &exact))
-        );
-        emit!(sink, Event::Static(self.static_event()));
 
         let sys = &self.assembled.system;
         let n = sys.dofs();

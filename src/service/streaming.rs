@@ -78,6 +78,19 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "panic".to_string())
 }
 
+/// A run permit, now or never: 503 (counted) when none is free, or while draining.
+pub fn take_permit(state: &Arc<AppState>) -> Result<OwnedSemaphorePermit, ApiError> {
+    if state.shutdown.is_draining() {
+        return Err(ApiError::ShuttingDown);
+    }
+    Arc::clone(&state.permits).try_acquire_owned().map_err(|_| {
+        state.metrics.rejected_for_capacity();
+        ApiError::AtCapacity {
+            max_concurrent_runs: state.config.max_concurrent_runs,
+        }
+    })
+}
+
 /// Take a run permit (never wait: 503 when none is free), start the computation and
 /// return the streaming response.
 pub fn respond(
@@ -86,17 +99,7 @@ pub fn respond(
     job: Job,
     format: Format,
 ) -> Result<Response, ApiError> {
-    if state.shutdown.is_draining() {
-        return Err(ApiError::ShuttingDown);
-    }
-    let permit = Arc::clone(&state.permits)
-        .try_acquire_owned()
-        .map_err(|_| {
-            state.metrics.rejected_for_capacity();
-            ApiError::AtCapacity {
-                max_concurrent_runs: state.config.max_concurrent_runs,
-            }
-        })?;
+    let permit = take_permit(state)?;
     let control = Control::new(prepared.limits.max_wall_time_s);
     let encoder = Encoder::new(
         format,

@@ -6,7 +6,7 @@
 use super::error::ApiError;
 use super::handlers::JsonBody;
 use super::media::{self, Format};
-use super::streaming::{blocking, CancelOnDrop};
+use super::streaming::{blocking, take_permit, CancelOnDrop};
 use super::AppState;
 use crate::measure::PreparedMeasurement;
 use crate::pipeline::{Control, Outcome};
@@ -26,17 +26,7 @@ const STUDY_FORMATS: &[Format] = &[Format::Ndjson, Format::Json];
 /// Take one run permit (503 when none is free) and as many more as are free right now, up
 /// to `wanted`: a sweep runs its cases in parallel within the service's concurrency limit.
 fn permits(state: &Arc<AppState>, wanted: usize) -> Result<Vec<OwnedSemaphorePermit>, ApiError> {
-    if state.shutdown.is_draining() {
-        return Err(ApiError::ShuttingDown);
-    }
-    let first = Arc::clone(&state.permits)
-        .try_acquire_owned()
-        .map_err(|_| {
-            state.metrics.rejected_for_capacity();
-            ApiError::AtCapacity {
-                max_concurrent_runs: state.config.max_concurrent_runs,
-            }
-        })?;
+    let first = take_permit(state)?;
     let mut held = vec![first];
     while held.len() < wanted.max(1) {
         match Arc::clone(&state.permits).try_acquire_owned() {
