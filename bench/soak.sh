@@ -54,6 +54,31 @@ growth=$((peak - base))
 echo "soak: RSS ${base} KiB after warm-up, peak ${peak} KiB (+${growth} KiB, slack ${slack})"
 [ "$growth" -le "$slack" ] || { echo "soak: FAIL: RSS grew"; fail=1; }
 
+echo "soak: the hostile corpus (tests/hostile/corpus.json) five times over, RSS before and after"
+before=$(rss)
+python3 - "$port" <<'PY'
+import http.client, json, sys
+port = int(sys.argv[1])
+cases = json.load(open("tests/hostile/corpus.json"))
+bad = 0
+for _ in range(5):
+    for c in cases:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+        headers = {"Content-Type": c["content_type"]} if c["content_type"] else {}
+        conn.request("POST", "/v1/runs", body=c["body"].encode(), headers=headers)
+        r = conn.getresponse()
+        r.read()
+        if r.status != c["status"]:
+            bad += 1
+            print(f"  {c['name']}: {r.status}, expected {c['status']}")
+        conn.close()
+print(f"  {5 * len(cases)} hostile requests, {bad} with an unexpected status")
+sys.exit(1 if bad else 0)
+PY
+after=$(rss)
+echo "soak: RSS ${before} KiB before the corpus, ${after} KiB after"
+[ $((after - before)) -le "$slack" ] || { echo "soak: FAIL: RSS did not return to its level"; fail=1; }
+
 echo "soak: SIGTERM under load"
 wrk -t2 -c4 -d10s -s bench/wrk-statuses.lua "$url" >/dev/null 2>&1 &
 sleep 3
