@@ -154,9 +154,12 @@ def run_ivp(p, times, method, rtol, atol, repeat):
 
 
 def rel_err(q, ref):
-    scale = np.maximum(np.abs(ref).max(axis=0), 1e-300)
-    excited = np.abs(ref).max(axis=0) > 1e-12 * np.abs(ref).max()
-    return float((np.abs(q - ref).max(axis=0)[excited] / scale[excited]).max())
+    """Per coordinate max |q - ref| / max |ref|, the scale floored at 1e-8 of the largest
+    coordinate's (as excavator-dyn's cross-check does: a coordinate the motion has barely
+    reached would otherwise turn round-off into a 100 % error)."""
+    peak = np.abs(ref).max(axis=0)
+    scale = np.maximum(peak, 1e-8 * peak.max())
+    return float((np.abs(q - ref).max(axis=0) / scale).max())
 
 
 def main():

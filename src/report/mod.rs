@@ -13,6 +13,10 @@ use crate::events::{
 };
 use std::collections::BTreeMap;
 
+/// Smallest scale of a relative difference, as a fraction of the largest coordinate's
+/// max |q_exact| (see [`Indicators::finish`]).
+pub const RELATIVE_FLOOR: f64 = 1e-8;
+
 /// Most zero crossings remembered per coordinate for the period estimate.
 const MAX_CROSSINGS: usize = 4096;
 
@@ -264,7 +268,12 @@ impl Indicators {
         }
     }
 
+    /// Relative differences are taken per coordinate against max |q_exact|, but never
+    /// against less than [`RELATIVE_FLOOR`] of the largest coordinate's: a coordinate the
+    /// motion has barely reached (the far end of a long chain early on) would otherwise turn
+    /// round-off into a 100 % "difference".
     pub fn finish(&self) -> IndicatorSummary {
+        let floor = RELATIVE_FLOOR * self.coords.iter().map(|c| c.max_exact).fold(0.0, f64::max);
         let mut coordinates = BTreeMap::new();
         let mut worst_direct: f64 = 0.0;
         let mut worst_classical: f64 = 0.0;
@@ -272,8 +281,8 @@ impl Indicators {
         for (name, acc) in self.names.iter().zip(&self.coords) {
             let direct = self
                 .has_direct
-                .then(|| Self::relative(acc.max_direct_diff, acc.max_exact));
-            let classical = Self::relative(acc.max_classical_diff, acc.max_exact);
+                .then(|| Self::relative(acc.max_direct_diff, acc.max_exact.max(floor)));
+            let classical = Self::relative(acc.max_classical_diff, acc.max_exact.max(floor));
             worst_direct = worst_direct.max(direct.unwrap_or(0.0));
             worst_classical = worst_classical.max(classical);
             coordinates.insert(
