@@ -121,14 +121,6 @@ fn solve_error_event(e: &SolveError) -> ErrorEvent {
 /// A sink receives each event in order; `Break` means the consumer has gone away.
 pub type Sink<'a> = dyn FnMut(Event) -> ControlFlow<()> + 'a;
 
-macro_rules! emit {
-    ($sink:expr, $ev:expr) => {
-        if $sink($ev).is_break() {
-            return Outcome::Cancelled;
-        }
-    };
-}
-
 impl Prepared {
     pub fn coordinates(&self) -> &[String] {
         &self.assembled.system.coordinates
@@ -437,7 +429,9 @@ impl Prepared {
             wall_time_s: started.elapsed().as_secs_f64(),
             verdict,
         };
-        emit!(sink, Event::Summary(Box::new(summary)));
+        if sink(Event::Summary(Box::new(summary))).is_break() {
+            return Outcome::Cancelled;
+        }
         Outcome::Completed { verdict: passed }
     }
 }
