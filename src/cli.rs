@@ -31,10 +31,6 @@ pub enum Command {
     Run {
         /// Request JSON file, or - for standard input.
         file: String,
-        /// Compact output: omit nothing, but write one line per event (always true; kept
-        /// for symmetry with `modes`).
-        #[arg(long, hide = true)]
-        compact: bool,
     },
     /// System, modes and static reactions only, no time integration.
     Modes {
@@ -212,7 +208,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
                 ExitCode::from(1)
             }
         },
-        Command::Run { file, .. } => match prepare(&file) {
+        Command::Run { file } => match prepare(&file) {
             Ok(p) => {
                 let control = Control::new(p.limits.max_wall_time_s);
                 exit_for(p.run(&control, &mut stdout_sink()))

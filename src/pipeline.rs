@@ -12,7 +12,6 @@ use crate::solutions::classical::ClassicalModal;
 use crate::solutions::exact::ExactSolution;
 use crate::solutions::{direct, SolveError};
 use sha2::{Digest, Sha256};
-use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -456,9 +455,4 @@ pub fn collect(prepared: &Prepared, control: &Control) -> (Vec<Event>, Outcome) 
         ControlFlow::Continue(())
     });
     (events, outcome)
-}
-
-/// Names of coordinates mapped to values, for readable output.
-pub fn by_name(names: &[String], values: &[f64]) -> BTreeMap<String, f64> {
-    names.iter().cloned().zip(values.iter().copied()).collect()
 }

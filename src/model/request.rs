@@ -229,10 +229,7 @@ impl Default for Limits {
 
 /// Turn a serde error into an input error: syntax errors keep line and column (400),
 /// shape errors name the JSON pointer of the field (422).
-fn shape_error<E: std::fmt::Display>(
-    err: serde_path_to_error::Error<serde_json::Error>,
-    _marker: std::marker::PhantomData<E>,
-) -> InputError {
+fn shape_error(err: serde_path_to_error::Error<serde_json::Error>) -> InputError {
     let inner = err.inner();
     use serde_json::error::Category;
     let out_of_range = inner.to_string().starts_with("number out of range");
@@ -287,7 +284,7 @@ pub fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
 pub fn parse_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, InputError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-        let shape = shape_error::<serde_json::Error>(e, std::marker::PhantomData);
+        let shape = shape_error(e);
         // A shape error can surface before the parser reaches a syntax error further on
         // (a truncated body whose first complete value is merely incomplete): a document
         // that is not JSON at all is reported as such (400), whatever its shape.
