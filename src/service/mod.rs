@@ -113,7 +113,14 @@ pub struct ServerHandle {
 
 impl ServerHandle {
     /// Begin a graceful shutdown (what SIGTERM does).
+    /// The `draining` line is logged here, before anything can finish: with no connection
+    /// open the server ends at once, and a line logged by the drain deadline would be lost.
     pub fn shutdown(&self) {
+        tracing::info!(
+            runs_in_flight = self.state.metrics.runs_in_flight(),
+            drain_timeout_s = self.state.config.drain_timeout.as_secs_f64(),
+            "draining: no new connections, runs in flight go on"
+        );
         self.state.shutdown.begin();
     }
 
@@ -152,11 +159,6 @@ pub async fn spawn(config: Config) -> std::io::Result<(SocketAddr, ServerHandle)
             .into_future();
         let deadline = async {
             st.shutdown.wait_draining().await;
-            tracing::info!(
-                runs_in_flight = st.metrics.runs_in_flight(),
-                drain_timeout_s = st.config.drain_timeout.as_secs_f64(),
-                "draining: no new connections, runs in flight go on"
-            );
             tokio::time::sleep(st.config.drain_timeout).await;
             tracing::warn!(
                 runs_in_flight = st.metrics.runs_in_flight(),
