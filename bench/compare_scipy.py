@@ -23,8 +23,13 @@ import time
 
 import numpy as np
 import scipy
+import scipy.sparse
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, cho_factor, cho_solve
+
+# Above this many DOF SciPy integrates with a sparse Jacobian (M⁻¹K, M⁻¹F of a chain are
+# banded, so its state matrix is sparse).
+SPARSE_ABOVE = 100
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -78,13 +83,19 @@ def chain(n, rng):
                 t_end=t_end, dt=0.005, request=None)
 
 
+def triplets(a):
+    """The non-zeros of a dense array in the model's sparse (triplet) form."""
+    rows, cols = np.nonzero(a)
+    return {"rows": rows.tolist(), "cols": cols.tolist(), "values": a[rows, cols].tolist()}
+
+
 def request_for(p, rtol, atol, method):
     n = len(p["names"])
     if p["request"] is not None:
         req = json.loads(json.dumps(p["request"]))
     else:
         req = {"model": {"kind": "matrices", "coordinates": p["names"],
-                         "M": p["M"].tolist(), "F": p["F"].tolist(), "K": p["K"].tolist()},
+                         "M": triplets(p["M"]), "F": triplets(p["F"]), "K": triplets(p["K"])},
                "initial": {"velocity": {p["names"][n + i - n]: v
                                         for i, v in enumerate(p["y0"][n:]) if v != 0.0}}}
     req["sampling"] = {"t_end_s": p["t_end"], "interval_s": p["dt"]}
@@ -142,6 +153,9 @@ def run_expm(p, times, repeat):
 
 def run_ivp(p, times, method, rtol, atol, repeat):
     A = state_matrix(p)
+    if len(p["names"]) > SPARSE_ABOVE:
+        # SciPy's own sparse path (splu in the Newton solves), its best at large n.
+        A = scipy.sparse.csc_matrix(np.where(np.abs(A) > 0.0, A, 0.0))
     best, Y = None, None
     for _ in range(repeat):
         t0 = time.perf_counter()

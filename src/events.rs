@@ -4,6 +4,7 @@
 
 use crate::analysis::{ComplexMode, NormalMode};
 use crate::assembly::{Chamber, Derived, GroundSprings, OilProperties, StaticReactions};
+use crate::model::matrices::Matrix;
 use crate::model::{DirectSettings, InitialConditions, Sampling};
 use crate::solutions::direct::DirectStats;
 use crate::solutions::exact::ExactMethod;
@@ -68,12 +69,14 @@ pub struct SystemEvent {
     pub coordinates: Vec<String>,
     /// Unit of each coordinate (`m` or `rad` for an excavator; `-` when unknown).
     pub units: Vec<String>,
+    /// M, F and K: dense rows up to [`DENSE_MATRICES_MAX_DOFS`] coordinates, their
+    /// non-zeros as triplets beyond (a 2000-DOF system would be 12 million numbers).
     #[serde(rename = "M")]
-    pub m: Vec<Vec<f64>>,
+    pub m: Matrix,
     #[serde(rename = "F")]
-    pub f: Vec<Vec<f64>>,
+    pub f: Matrix,
     #[serde(rename = "K")]
-    pub k: Vec<Vec<f64>>,
+    pub k: Matrix,
     /// Groups of mutually coupled coordinates (block structure of M, F, K).
     pub blocks: Vec<Vec<String>>,
     /// Total mass [kg] (excavator).
@@ -88,7 +91,15 @@ pub struct SystemEvent {
     pub notes: Vec<String>,
 }
 
-/// A normal mode with its coordinate names.
+/// Systems up to this many coordinates get their matrices as dense rows in the `system` event.
+pub const DENSE_MATRICES_MAX_DOFS: usize = 100;
+
+/// The `modes` event carries the shapes of this many of the lowest normal modes; above, `shape`
+/// and `shape_by_coordinate` are empty.
+pub const MODE_SHAPES_REPORTED: usize = 50;
+
+/// A normal mode with its coordinate names. `shape` and `shape_by_coordinate` are given for
+/// the [`MODE_SHAPES_REPORTED`] lowest modes and empty for higher ones.
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct NormalModeView {
     #[serde(flatten)]
@@ -248,8 +259,35 @@ pub struct SummaryEvent {
     pub solver: Option<DirectStats>,
     /// Wall-clock time of the run [s].
     pub wall_time_s: f64,
+    /// Where that time went, stage by stage.
+    pub timings: Timings,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub verdict: Option<Verdict>,
+}
+
+/// Wall-clock seconds per stage of one run (the profile of a request at the stage level).
+/// The samples are produced in one loop driven by the direct integrator: `direct_s` is that
+/// loop's time less what the other stages spent inside it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, JsonSchema)]
+pub struct Timings {
+    /// Validation and assembly of M, F, K (before the stream starts).
+    pub assembly_s: f64,
+    /// Undamped normal modes (Cholesky reduction, symmetric eigen-decomposition, ΦᵀFΦ).
+    pub normal_modes_s: f64,
+    /// Complex modes of the state matrix, with the condition number of their basis.
+    pub complex_modes_s: f64,
+    /// Setting up the exact solution (modal coordinates V⁻¹y0, or the state matrix).
+    pub exact_setup_s: f64,
+    /// Evaluating the exact solution at every sample.
+    pub exact_sampling_s: f64,
+    /// The classical modal superposition (eq. 18) at every sample.
+    pub classical_s: f64,
+    /// The direct implicit integration.
+    pub direct_s: f64,
+    /// Indicators (peaks, RMS, periods, reactions) at every sample.
+    pub indicators_s: f64,
+    /// Handing events to the transport: building, serializing and writing them out.
+    pub output_s: f64,
 }
 
 /// A failure after the stream started (the request itself was valid).

@@ -15,6 +15,7 @@ pub mod cli;
 pub mod error;
 pub mod events;
 pub mod examples;
+pub mod linalg;
 pub mod measure;
 pub mod model;
 pub mod pipeline;

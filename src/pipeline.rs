@@ -6,6 +6,7 @@ use crate::analysis::{self, ComplexModes, ModeKind, NormalModes};
 use crate::assembly::{self, Assembled};
 use crate::error::InputError;
 use crate::events::*;
+use crate::model::matrices::Matrix;
 use crate::model::{DirectMethod, InitialConditions, Limits, Model, RunRequest};
 use crate::report::{self, Indicators, MachineIndicators};
 use crate::solutions::classical::ClassicalModal;
@@ -20,6 +21,9 @@ use std::time::{Duration, Instant};
 /// Eigenvector condition number above which the exact solution uses the matrix exponential.
 pub const MAX_EIGENVECTOR_CONDITION: f64 = 1e5;
 
+/// The analysis behind the header events: normal modes, complex modes, the exact solution.
+type Analysis = (NormalModes, ComplexModes, ExactSolution);
+
 /// A validated, assembled run, ready to stream.
 #[derive(Debug, Clone)]
 pub struct Prepared {
@@ -29,6 +33,8 @@ pub struct Prepared {
     pub y0: Vec<f64>,
     pub limits: Limits,
     pub request_hash: String,
+    /// Wall-clock seconds spent validating and assembling.
+    pub assembly_s: f64,
 }
 
 /// How a run ended.
@@ -72,6 +78,7 @@ pub fn prepare_bytes(bytes: &[u8], limits: &Limits) -> Result<Prepared, InputErr
 
 /// Validate and assemble a parsed request.
 pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputError> {
+    let started = Instant::now();
     request.check_settings(limits)?;
     let assembled = assembly::assemble(&request.model, limits).map_err(InputError::Invalid)?;
     let n = assembled.system.dofs();
@@ -92,13 +99,17 @@ pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputEr
         y0,
         limits: limits.clone(),
         request_hash,
+        assembly_s: started.elapsed().as_secs_f64(),
     })
 }
 
-fn matrix_rows(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows())
-        .map(|i| m.row(i).iter().copied().collect())
-        .collect()
+/// Dense rows for a small system, non-zeros beyond.
+fn matrix_view(m: &nalgebra::DMatrix<f64>) -> Matrix {
+    if m.nrows() <= DENSE_MATRICES_MAX_DOFS {
+        Matrix::dense(m)
+    } else {
+        Matrix::triplets(m)
+    }
 }
 
 /// Stream errors of the numerics as `error` events.
@@ -184,9 +195,9 @@ impl Prepared {
         SystemEvent {
             coordinates: sys.coordinates.clone(),
             units,
-            m: matrix_rows(&sys.m),
-            f: matrix_rows(&sys.f),
-            k: matrix_rows(&sys.k),
+            m: matrix_view(&sys.m),
+            f: matrix_view(&sys.f),
+            k: matrix_view(&sys.k),
             blocks: sys
                 .blocks()
                 .into_iter()
@@ -210,14 +221,21 @@ impl Prepared {
             normal: normal
                 .modes
                 .iter()
-                .map(|m| NormalModeView {
-                    shape_by_coordinate: names
-                        .iter()
-                        .cloned()
-                        .zip(m.shape.iter().copied())
-                        .collect(),
-                    dominant: names[m.dominant_coordinate].clone(),
-                    mode: m.clone(),
+                .enumerate()
+                .map(|(j, m)| {
+                    let mut mode = m.clone();
+                    if j >= MODE_SHAPES_REPORTED {
+                        mode.shape = Vec::new();
+                    }
+                    NormalModeView {
+                        shape_by_coordinate: names
+                            .iter()
+                            .cloned()
+                            .zip(mode.shape.iter().copied())
+                            .collect(),
+                        dominant: names[m.dominant_coordinate].clone(),
+                        mode,
+                    }
                 })
                 .collect(),
             nonproportionality: normal.nonproportionality,
@@ -251,48 +269,59 @@ impl Prepared {
         }
     }
 
-    /// The analysis stages shared by `run` and `modes`.
-    fn analyse(&self) -> Result<(NormalModes, ComplexModes, ExactSolution), ErrorEvent> {
+    /// The analysis stages shared by `run` and `modes`, timed into `timings`.
+    fn analyse(&self, timings: &mut Timings) -> Result<Analysis, ErrorEvent> {
         let sys = &self.assembled.system;
         let analysis_error = |e: String| ErrorEvent {
             kind: "analysis".into(),
             detail: e,
             t: None,
         };
+        let clock = Instant::now();
         let normal = analysis::normal_modes(sys).map_err(|e| analysis_error(e.to_string()))?;
+        timings.normal_modes_s = clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
         let complex = analysis::complex_modes(sys).map_err(|e| analysis_error(e.to_string()))?;
+        timings.complex_modes_s = clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
         let exact = ExactSolution::new(sys, &complex, &self.y0, MAX_EIGENVECTOR_CONDITION)
             .map_err(|e| solve_error_event(&e))?;
+        timings.exact_setup_s = clock.elapsed().as_secs_f64();
         Ok((normal, complex, exact))
     }
 
     /// The header events `run`, `system`, `modes`, `static`, and the analysis behind them;
     /// `Err` carries the outcome when the stream ended there.
-    fn header(
-        &self,
-        sink: &mut Sink<'_>,
-    ) -> Result<(NormalModes, ComplexModes, ExactSolution), Outcome> {
-        fn send(sink: &mut Sink<'_>, ev: Event) -> Result<(), Outcome> {
-            if sink(ev).is_break() {
+    fn header(&self, sink: &mut Sink<'_>, timings: &mut Timings) -> Result<Analysis, Outcome> {
+        // Building and writing out a header event counts as output (at 2000 DOF the
+        // `modes` event alone is a few megabytes of JSON).
+        fn send(
+            sink: &mut Sink<'_>,
+            timings: &mut Timings,
+            build: impl FnOnce() -> Event,
+        ) -> Result<(), Outcome> {
+            let clock = Instant::now();
+            let sent = sink(build());
+            timings.output_s += clock.elapsed().as_secs_f64();
+            if sent.is_break() {
                 Err(Outcome::Cancelled)
             } else {
                 Ok(())
             }
         }
-        send(sink, Event::Run(self.run_event()))?;
-        send(sink, Event::System(self.system_event()))?;
-        let (normal, complex, exact) = self.analyse().map_err(|e| fail(sink, e))?;
-        send(
-            sink,
-            Event::Modes(self.modes_event(&normal, &complex, &exact)),
-        )?;
-        send(sink, Event::Static(self.static_event()))?;
+        send(sink, timings, || Event::Run(self.run_event()))?;
+        send(sink, timings, || Event::System(self.system_event()))?;
+        let (normal, complex, exact) = self.analyse(timings).map_err(|e| fail(sink, e))?;
+        send(sink, timings, || {
+            Event::Modes(self.modes_event(&normal, &complex, &exact))
+        })?;
+        send(sink, timings, || Event::Static(self.static_event()))?;
         Ok((normal, complex, exact))
     }
 
     /// `run`, `system`, `modes`, `static`: no time integration.
     pub fn modes(&self, sink: &mut Sink<'_>) -> Outcome {
-        match self.header(sink) {
+        match self.header(sink, &mut Timings::default()) {
             Ok(_) => Outcome::Completed { verdict: None },
             Err(outcome) => outcome,
         }
@@ -301,7 +330,11 @@ impl Prepared {
     /// The whole run: the header events, every sample as soon as it exists, the summary.
     pub fn run(&self, control: &Control, sink: &mut Sink<'_>) -> Outcome {
         let started = Instant::now();
-        let (normal, complex, mut exact) = match self.header(sink) {
+        let mut timings = Timings {
+            assembly_s: self.assembly_s,
+            ..Timings::default()
+        };
+        let (normal, complex, mut exact) = match self.header(sink, &mut timings) {
             Ok(v) => v,
             Err(outcome) => return outcome,
         };
@@ -331,6 +364,8 @@ impl Prepared {
         let mut q_classical = vec![0.0; n];
         let mut stop: Option<ErrorEvent> = None;
         let mut cancelled = false;
+        let mut sample_timings = Timings::default();
+        let loop_clock = Instant::now();
 
         let mut on_sample = |_k: usize, t: f64, direct_y: Option<&[f64]>| -> ControlFlow<()> {
             if control.cancel.load(Ordering::Relaxed) {
@@ -348,21 +383,30 @@ impl Prepared {
                 });
                 return ControlFlow::Break(());
             }
+            let clock = Instant::now();
             exact.state_at(t, &mut state);
+            let after_exact = Instant::now();
+            sample_timings.exact_sampling_s += (after_exact - clock).as_secs_f64();
             if state.iter().any(|v| !v.is_finite()) {
                 stop = Some(solve_error_event(&SolveError::NonFinite { t }));
                 return ControlFlow::Break(());
             }
             classical.displacement_at(t, &mut q_classical);
+            let after_classical = Instant::now();
+            sample_timings.classical_s += (after_classical - after_exact).as_secs_f64();
             let direct_q = direct_y.map(|y| &y[..n]);
             let far = indicators.push(t, &state, direct_q, &q_classical);
+            let after_indicators = Instant::now();
+            sample_timings.indicators_s += (after_indicators - after_classical).as_secs_f64();
             let ev = Event::Sample(SampleEvent {
                 t,
                 exact: state[..n].to_vec(),
                 direct: direct_q.map(|q| q.to_vec()),
                 far_track_n: far,
             });
-            if sink(ev).is_break() {
+            let sent = sink(ev);
+            sample_timings.output_s += after_indicators.elapsed().as_secs_f64();
+            if sent.is_break() {
                 cancelled = true;
                 return ControlFlow::Break(());
             }
@@ -396,12 +440,26 @@ impl Prepared {
             }
             None
         };
+        let loop_s = loop_clock.elapsed().as_secs_f64();
         if cancelled {
             return Outcome::Cancelled;
         }
         if let Some(e) = stop {
             return fail(sink, e);
         }
+        let inside = sample_timings.exact_sampling_s
+            + sample_timings.classical_s
+            + sample_timings.indicators_s
+            + sample_timings.output_s;
+        timings.exact_sampling_s = sample_timings.exact_sampling_s;
+        timings.classical_s = sample_timings.classical_s;
+        timings.indicators_s = sample_timings.indicators_s;
+        timings.output_s += sample_timings.output_s;
+        timings.direct_s = if has_direct {
+            (loop_s - inside).max(0.0)
+        } else {
+            0.0
+        };
 
         let ind = indicators.finish();
         let stable = is_stable(&complex);
@@ -426,6 +484,7 @@ impl Prepared {
             pressures: ind.pressures,
             solver,
             wall_time_s: started.elapsed().as_secs_f64(),
+            timings,
             verdict,
         };
         if sink(Event::Summary(Box::new(summary))).is_break() {

@@ -2,14 +2,16 @@
 //!
 //! - [`normal_modes`]: undamped normal modes from K φ = ω² M φ. The symmetric-definite
 //!   pencil is reduced by Cholesky (M = L Lᵀ) to the standard symmetric problem
-//!   L⁻¹ K L⁻ᵀ w = ω² w and solved by nalgebra's `symmetric_eigen`; φ = L⁻ᵀ w is then
+//!   L⁻¹ K L⁻ᵀ w = ω² w and solved by faer's `self_adjoint_eigen`; φ = L⁻ᵀ w is then
 //!   mass-normalized by construction. (faer's QZ `generalized_eigen` is avoided on purpose:
 //!   see NUMERICS-NOTES.md.)
 //! - [`complex_modes`]: eigenvalues and eigenvectors of the first-order state matrix
 //!   A = [[0, I], [-M⁻¹K, -M⁻¹F]] by faer's real non-symmetric `Mat::eigen`. M⁻¹ is never
 //!   formed: M⁻¹K and M⁻¹F come from Cholesky solves.
 
+use crate::linalg;
 use crate::system::LinearSystem;
+use faer::linalg::solvers::Solve;
 use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
 use schemars::JsonSchema;
@@ -105,8 +107,9 @@ pub struct ComplexModes {
     /// Eigenvectors as columns, 2n × 2n, each scaled to unit 2-norm (so that the condition
     /// number below measures the basis, not the arbitrary column scaling).
     pub vectors: DMatrix<Complex64>,
-    /// 2-norm condition number estimate of the eigenvector matrix: σ_max / σ_min from an
-    /// SVD (+∞ when σ_min = 0, i.e. a defective matrix with a rank-deficient basis).
+    /// 1-norm condition number κ₁ = ‖V‖₁‖V⁻¹‖₁ of the eigenvector matrix, ‖V⁻¹‖₁ estimated
+    /// from its LU factors as LAPACK's `zgecon` does (+∞ when V is singular, i.e. a
+    /// defective matrix with a rank-deficient basis).
     pub condition_number: f64,
 }
 
@@ -114,39 +117,46 @@ pub struct ComplexModes {
 /// eigen-solver's absolute error is a few ε·‖L⁻¹KL⁻ᵀ‖, so smaller values are noise.
 const OMEGA2_ZERO_REL: f64 = 1e-12;
 
-/// Undamped normal modes: K φ = ω² M φ by Cholesky reduction.
+/// Undamped normal modes: K φ = ω² M φ by Cholesky reduction (faer: blocked and parallel,
+/// a fraction of a second at n = 2000).
 pub fn normal_modes(sys: &LinearSystem) -> Result<NormalModes, AnalysisError> {
+    use faer::linalg::triangular_solve::{
+        solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+    };
     let n = sys.dofs();
     check_shapes(sys)?;
-    let chol =
-        nalgebra::Cholesky::new(sys.m.clone()).ok_or(AnalysisError::MassNotPositiveDefinite)?;
-    let l = chol.l();
+    let chol = linalg::cholesky(&sys.m).ok_or(AnalysisError::MassNotPositiveDefinite)?;
+    let l = chol.L();
+    let par = faer::get_global_parallelism();
     // B = L⁻¹ K L⁻ᵀ = L⁻¹ (L⁻¹ Kᵀ)ᵀ, symmetrized against rounding.
-    let x = solve_lower(&l, &sys.k.transpose())?;
-    let b = solve_lower(&l, &x.transpose())?;
-    let b = (&b + b.transpose()) * 0.5;
-    let eig = b.symmetric_eigen();
-
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
-    let w = DMatrix::from_fn(n, n, |i, j| eig.eigenvectors[(i, order[j])]);
+    let mut x = linalg::to_faer(&sys.k).transpose().to_owned();
+    solve_lower_triangular_in_place(l, x.as_mut(), par);
+    let mut b = x.transpose().to_owned();
+    solve_lower_triangular_in_place(l, b.as_mut(), par);
+    let b = faer::Mat::<f64>::from_fn(n, n, |i, j| 0.5 * (b[(i, j)] + b[(j, i)]));
+    let eig = b
+        .self_adjoint_eigen(faer::Side::Lower)
+        .map_err(|e| AnalysisError::Eigen(format!("{e:?}")))?;
+    // faer sorts the eigenvalues ascending.
+    let omega2: Vec<f64> = eig.S().column_vector().iter().copied().collect();
     // Φ = L⁻ᵀ W: ΦᵀMΦ = Wᵀ L⁻¹ L Lᵀ L⁻ᵀ W = I, mass-normalized without rescaling.
-    let mut phi = l
-        .transpose()
-        .solve_upper_triangular(&w)
-        .ok_or_else(|| AnalysisError::Eigen("singular Cholesky factor".into()))?;
-    // Deterministic sign: the largest entry of every shape is positive.
+    let mut phi_f = eig.U().to_owned();
+    solve_upper_triangular_in_place(l.transpose(), phi_f.as_mut(), par);
+    let modal_damping_f = phi_f.transpose() * linalg::to_faer(&sys.f) * &phi_f;
+    let mut phi = linalg::to_nalgebra(phi_f.as_ref());
+    let mut modal_damping = linalg::to_nalgebra(modal_damping_f.as_ref());
+    // Deterministic sign: the largest entry of every shape is positive (and ΦᵀFΦ follows).
     for j in 0..n {
         let dom = argmax_abs(phi.column(j).iter().copied());
         if phi[(dom, j)] < 0.0 {
             phi.column_mut(j).neg_mut();
+            modal_damping.column_mut(j).neg_mut();
+            modal_damping.row_mut(j).neg_mut();
         }
     }
 
-    let omega2: Vec<f64> = order.iter().map(|&i| eig.eigenvalues[i]).collect();
     let scale = omega2.iter().fold(0.0_f64, |a, &v| a.max(v.abs()));
     let zero_tol = OMEGA2_ZERO_REL * scale;
-    let modal_damping = phi.transpose() * &sys.f * &phi;
 
     let modes = (0..n)
         .map(|j| {
@@ -198,10 +208,9 @@ pub fn normal_modes(sys: &LinearSystem) -> Result<NormalModes, AnalysisError> {
 pub fn state_matrix(sys: &LinearSystem) -> Result<DMatrix<f64>, AnalysisError> {
     let n = sys.dofs();
     check_shapes(sys)?;
-    let chol =
-        nalgebra::Cholesky::new(sys.m.clone()).ok_or(AnalysisError::MassNotPositiveDefinite)?;
-    let mk = chol.solve(&sys.k);
-    let mf = chol.solve(&sys.f);
+    let chol = linalg::cholesky(&sys.m).ok_or(AnalysisError::MassNotPositiveDefinite)?;
+    let mk = chol.solve(linalg::to_faer(&sys.k));
+    let mf = chol.solve(linalg::to_faer(&sys.f));
     let mut a = DMatrix::zeros(2 * n, 2 * n);
     for i in 0..n {
         a[(i, n + i)] = 1.0;
@@ -291,19 +300,9 @@ pub fn complex_modes(sys: &LinearSystem) -> Result<ComplexModes, AnalysisError> 
         }
     }
 
-    // faer's SVD rather than nalgebra's: the same answer, far faster at 2n in the thousands.
     let fv = faer::Mat::<Complex64>::from_fn(nn, nn, |i, j| vectors[(i, j)]);
-    let sv = fv
-        .singular_values()
-        .map_err(|e| AnalysisError::Eigen(format!("SVD of the eigenvectors: {e:?}")))?;
-    let (smax, smin) = sv.iter().fold((0.0_f64, f64::INFINITY), |(hi, lo), &v| {
-        (hi.max(v), lo.min(v))
-    });
-    let condition_number = if smin > 0.0 {
-        smax / smin
-    } else {
-        f64::INFINITY
-    };
+    let condition_number = linalg::condition_1norm(fv.as_ref(), &fv.partial_piv_lu());
+    drop(fv);
 
     let noise = 1000.0 * f64::EPSILON * a.norm();
     let two_pi = 2.0 * std::f64::consts::PI;
@@ -377,11 +376,6 @@ fn argmax_abs(values: impl Iterator<Item = f64>) -> usize {
         }
     }
     best.0
-}
-
-fn solve_lower(l: &DMatrix<f64>, b: &DMatrix<f64>) -> Result<DMatrix<f64>, AnalysisError> {
-    l.solve_lower_triangular(b)
-        .ok_or(AnalysisError::MassNotPositiveDefinite)
 }
 
 fn check_shapes(sys: &LinearSystem) -> Result<(), AnalysisError> {

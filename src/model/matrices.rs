@@ -4,9 +4,10 @@ use crate::error::{Checker, Violation};
 use crate::system::LinearSystem;
 use nalgebra::DMatrix;
 use schemars::JsonSchema;
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
 
-/// M, F and K as dense row-major arrays, with one name per coordinate.
+/// M, F and K, each dense (an array of rows) or sparse (triplets), with one name per
+/// coordinate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MatricesModel {
@@ -14,14 +15,168 @@ pub struct MatricesModel {
     pub coordinates: Vec<String>,
     /// Mass matrix, n×n, symmetric positive definite.
     #[serde(rename = "M")]
-    pub m: Vec<Vec<f64>>,
+    pub m: Matrix,
     /// Damping matrix, n×n.
     #[serde(rename = "F")]
-    pub f: Vec<Vec<f64>>,
+    pub f: Matrix,
     /// Stiffness matrix, n×n.
     #[serde(rename = "K")]
-    pub k: Vec<Vec<f64>>,
+    pub k: Matrix,
 }
+
+/// An n×n matrix, n the number of coordinates.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+#[serde(untagged)]
+pub enum Matrix {
+    /// Dense: n rows of n numbers.
+    Dense(Vec<Vec<f64>>),
+    /// Sparse, in coordinate (triplet) form: what large models are sent as.
+    Triplets(Triplets),
+}
+
+/// Entry (rows\[k\], cols\[k\]) = values\[k\], indices from 0 in coordinate order; entries not
+/// listed are zero and repeated positions are summed (the usual COO convention). Both
+/// triangles of a symmetric matrix are listed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Triplets {
+    pub rows: Vec<usize>,
+    pub cols: Vec<usize>,
+    pub values: Vec<f64>,
+}
+
+/// By the JSON type: an array is the dense form, an object the triplets. (An untagged
+/// derive would try both and say only "did not match any variant", losing the pointer.)
+impl<'de> Deserialize<'de> for Matrix {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::value::{MapAccessDeserializer, SeqAccessDeserializer};
+        use serde::de::{MapAccess, SeqAccess, Visitor};
+        struct MatrixVisitor;
+        impl<'de> Visitor<'de> for MatrixVisitor {
+            type Value = Matrix;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str(
+                    "a matrix: an array of rows, or an object {\"rows\", \"cols\", \"values\"}",
+                )
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<Matrix, A::Error> {
+                Vec::<Vec<f64>>::deserialize(SeqAccessDeserializer::new(seq)).map(Matrix::Dense)
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<Matrix, A::Error> {
+                Triplets::deserialize(MapAccessDeserializer::new(map)).map(Matrix::Triplets)
+            }
+        }
+        d.deserialize_any(MatrixVisitor)
+    }
+}
+
+impl Matrix {
+    /// The dense form of `m` (what responses carry for small systems).
+    pub fn dense(m: &DMatrix<f64>) -> Matrix {
+        Matrix::Dense(
+            (0..m.nrows())
+                .map(|i| m.row(i).iter().copied().collect())
+                .collect(),
+        )
+    }
+
+    /// The non-zeros of `m` by rows.
+    pub fn triplets(m: &DMatrix<f64>) -> Matrix {
+        let mut t = Triplets {
+            rows: Vec::new(),
+            cols: Vec::new(),
+            values: Vec::new(),
+        };
+        for i in 0..m.nrows() {
+            for j in 0..m.ncols() {
+                if m[(i, j)] != 0.0 {
+                    t.rows.push(i);
+                    t.cols.push(j);
+                    t.values.push(m[(i, j)]);
+                }
+            }
+        }
+        Matrix::Triplets(t)
+    }
+
+    /// Check the shape against n and build the matrix; violations under `p`.
+    fn build(&self, p: &str, n: usize, c: &mut Checker) -> Option<DMatrix<f64>> {
+        match self {
+            Matrix::Dense(rows) => {
+                if rows.len() != n {
+                    c.push(
+                        p,
+                        format!(
+                            "must have {n} rows (one per coordinate), got {}",
+                            rows.len()
+                        ),
+                    );
+                    return None;
+                }
+                let mut ok = true;
+                for (i, row) in rows.iter().enumerate() {
+                    if row.len() != n {
+                        c.push(
+                            format!("{p}/{i}"),
+                            format!("must have {n} entries, got {}", row.len()),
+                        );
+                        ok = false;
+                        continue;
+                    }
+                    for (j, v) in row.iter().enumerate() {
+                        ok &= c.finite(&format!("{p}/{i}/{j}"), *v);
+                    }
+                }
+                ok.then(|| DMatrix::from_fn(n, n, |i, j| rows[i][j]))
+            }
+            Matrix::Triplets(t) => {
+                let len = t.values.len();
+                let mut ok = true;
+                for (key, got) in [("rows", t.rows.len()), ("cols", t.cols.len())] {
+                    if got != len {
+                        c.push(
+                            format!("{p}/{key}"),
+                            format!("must have as many entries as values ({len}), got {got}"),
+                        );
+                        ok = false;
+                    }
+                }
+                if !ok {
+                    return None;
+                }
+                let mut m = DMatrix::zeros(n, n);
+                for k in 0..len {
+                    let (i, j, v) = (t.rows[k], t.cols[k], t.values[k]);
+                    let mut entry_ok = c.finite(&format!("{p}/values/{k}"), v);
+                    for (key, idx) in [("rows", i), ("cols", j)] {
+                        if idx >= n {
+                            c.push(
+                                format!("{p}/{key}/{k}"),
+                                format!(
+                                    "index {idx} is out of range: {n} coordinates, 0 … {}",
+                                    n - 1
+                                ),
+                            );
+                            entry_ok = false;
+                        }
+                    }
+                    if entry_ok {
+                        m[(i, j)] += v;
+                    }
+                    ok &= entry_ok;
+                    if c.violations.len() >= MAX_REPORTED {
+                        return None;
+                    }
+                }
+                ok.then_some(m)
+            }
+        }
+    }
+}
+
+/// Violations reported for one matrix before the check stops (a million bad entries would
+/// otherwise make a million-line answer).
+const MAX_REPORTED: usize = 100;
 
 impl MatricesModel {
     /// Check shapes, finiteness, symmetry and definiteness of M; build the system.
@@ -54,55 +209,21 @@ impl MatricesModel {
                 );
             }
         }
-        let mut mats = Vec::new();
-        for (key, rows) in [("M", &self.m), ("F", &self.f), ("K", &self.k)] {
-            let p = format!("{at}/{key}");
-            if rows.len() != n {
-                c.push(
-                    &p,
-                    format!(
-                        "must have {n} rows (one per coordinate), got {}",
-                        rows.len()
-                    ),
-                );
-                continue;
-            }
-            let mut ok = true;
-            for (i, row) in rows.iter().enumerate() {
-                if row.len() != n {
-                    c.push(
-                        format!("{p}/{i}"),
-                        format!("must have {n} entries, got {}", row.len()),
-                    );
-                    ok = false;
-                    continue;
-                }
-                for (j, v) in row.iter().enumerate() {
-                    ok &= c.finite(&format!("{p}/{i}/{j}"), *v);
-                }
-            }
-            if ok {
-                mats.push((key, DMatrix::from_fn(n, n, |i, j| rows[i][j])));
-            }
-        }
-        if !c.is_empty() || mats.len() != 3 {
+        let m = self.m.build(&format!("{at}/M"), n, &mut c);
+        let f = self.f.build(&format!("{at}/F"), n, &mut c);
+        let k = self.k.build(&format!("{at}/K"), n, &mut c);
+        let (Some(m), Some(f), Some(k)) = (m, f, k) else {
+            return Err(c.violations);
+        };
+        if !c.is_empty() {
             return Err(c.violations);
         }
-        let k = mats
-            .pop()
-            .map(|(_, m)| m)
-            .unwrap_or_else(|| DMatrix::zeros(n, n));
-        let f = mats
-            .pop()
-            .map(|(_, m)| m)
-            .unwrap_or_else(|| DMatrix::zeros(n, n));
-        let m = mats
-            .pop()
-            .map(|(_, m)| m)
-            .unwrap_or_else(|| DMatrix::zeros(n, n));
         let scale = m.amax().max(f64::MIN_POSITIVE);
-        for i in 0..n {
+        'symmetry: for i in 0..n {
             for j in (i + 1)..n {
+                if c.violations.len() >= MAX_REPORTED {
+                    break 'symmetry;
+                }
                 if (m[(i, j)] - m[(j, i)]).abs() > 1e-12 * scale {
                     c.push(
                         format!("{at}/M/{i}/{j}"),
@@ -115,8 +236,12 @@ impl MatricesModel {
                 }
             }
         }
-        if c.is_empty() && m.clone().cholesky().is_none() {
-            let smallest = m.clone().symmetric_eigenvalues().min();
+        if c.is_empty() && crate::linalg::cholesky(&m).is_none() {
+            let smallest = crate::linalg::to_faer(&m)
+                .self_adjoint_eigenvalues(faer::Side::Lower)
+                .ok()
+                .and_then(|v| v.first().copied())
+                .unwrap_or(f64::NAN);
             c.push(
                 format!("{at}/M"),
                 format!("M must be positive definite (smallest eigenvalue {smallest:.6e})"),

@@ -27,5 +27,5 @@ pub enum Model {
     /// A hydraulic excavator of the paper's layout (MODEL.md §1-6).
     Excavator(Box<ExcavatorModel>),
     /// M, F, K given directly, for any linear system and for services that already have them.
-    Matrices(MatricesModel),
+    Matrices(Box<MatricesModel>),
 }

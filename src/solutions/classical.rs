@@ -65,9 +65,9 @@ impl ClassicalModal {
         let get = |i: usize| y0.get(i).copied().unwrap_or(0.0);
         let q0 = nalgebra::DVector::from_fn(n, |i, _| get(i));
         let v0 = nalgebra::DVector::from_fn(n, |i, _| get(n + i));
-        let phi_t_m = modes.shapes.transpose() * &sys.m;
-        let u0 = &phi_t_m * q0;
-        let ud0 = &phi_t_m * v0;
+        // Φᵀ (M q): two matrix-vector products, not the n³ product ΦᵀM.
+        let u0 = modes.shapes.tr_mul(&(&sys.m * q0));
+        let ud0 = modes.shapes.tr_mul(&(&sys.m * v0));
         let nm = modes.shapes.ncols();
         let oscillators = (0..nm)
             .map(|j| {
