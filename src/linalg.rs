@@ -18,6 +18,11 @@ pub fn to_nalgebra(m: MatRef<'_, f64>) -> DMatrix<f64> {
     DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)])
 }
 
+/// A faer view of a complex nalgebra matrix, without a copy (both are column-major).
+pub fn faer_view(m: &DMatrix<Complex64>) -> MatRef<'_, Complex64> {
+    MatRef::from_column_major_slice(m.as_slice(), m.nrows(), m.ncols())
+}
+
 /// Cholesky factor M = L Lᵀ of a symmetric matrix (its lower triangle is read); `None`
 /// when M is not positive definite.
 pub fn cholesky(m: &DMatrix<f64>) -> Option<Llt<f64>> {

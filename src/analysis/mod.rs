@@ -292,7 +292,9 @@ pub fn complex_modes(sys: &LinearSystem) -> Result<ComplexModes, AnalysisError> 
             .then(lj.im.total_cmp(&li.im))
     });
     let eigenvalues = DVector::from_iterator(nn, order.iter().map(|&j| raw_vals[j]));
-    let mut vectors = DMatrix::from_fn(nn, nn, |i, j| u[(i, order[j])]);
+    // Reorder in place: at 2000 DOF each copy of the basis is 256 MB.
+    let mut vectors = u;
+    permute_columns(&mut vectors, &order);
     for mut col in vectors.column_iter_mut() {
         let norm = col.iter().map(|c| c.norm_sqr()).sum::<f64>().sqrt();
         if norm > 0.0 {
@@ -300,9 +302,8 @@ pub fn complex_modes(sys: &LinearSystem) -> Result<ComplexModes, AnalysisError> 
         }
     }
 
-    let fv = faer::Mat::<Complex64>::from_fn(nn, nn, |i, j| vectors[(i, j)]);
-    let condition_number = linalg::condition_1norm(fv.as_ref(), &fv.partial_piv_lu());
-    drop(fv);
+    let view = linalg::faer_view(&vectors);
+    let condition_number = linalg::condition_1norm(view, &view.partial_piv_lu());
 
     let noise = 1000.0 * f64::EPSILON * a.norm();
     let two_pi = 2.0 * std::f64::consts::PI;
@@ -355,6 +356,25 @@ pub fn complex_modes(sys: &LinearSystem) -> Result<ComplexModes, AnalysisError> 
         vectors,
         condition_number,
     })
+}
+
+/// Column j of the result is column `order[j]` of the input, done by swaps (no copy).
+fn permute_columns(m: &mut DMatrix<Complex64>, order: &[usize]) {
+    let len = order.len();
+    // at[c]: the original index of the column now in place c; place[o]: where original o is.
+    let mut at: Vec<usize> = (0..len).collect();
+    let mut place: Vec<usize> = (0..len).collect();
+    for (j, &want) in order.iter().enumerate() {
+        let cur = place[want];
+        if cur != j {
+            m.swap_columns(j, cur);
+            let displaced = at[j];
+            at[cur] = displaced;
+            place[displaced] = cur;
+            at[j] = want;
+            place[want] = j;
+        }
+    }
 }
 
 /// 1 − |Σ vᵢ²| / Σ |vᵢ|², clamped to [0, 1] against rounding; 0 for a zero vector.

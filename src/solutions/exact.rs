@@ -151,7 +151,7 @@ impl Modal {
         // V c = y0 by faer's partial-pivoting LU (fast at large 2n); a singular V shows up
         // as non-finite c and sends the caller to the matrix exponential.
         let nn = y0.len();
-        let v = faer::Mat::<Complex64>::from_fn(nn, nn, |i, j| modes.vectors[(i, j)]);
+        let v = crate::linalg::faer_view(&modes.vectors);
         let mut rhs = faer::Mat::<Complex64>::from_fn(nn, 1, |i, _| Complex64::new(y0[i], 0.0));
         v.partial_piv_lu().solve_in_place(rhs.as_mut());
         let c: Vec<Complex64> = (0..nn).map(|i| rhs[(i, 0)]).collect();
