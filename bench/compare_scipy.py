@@ -167,6 +167,23 @@ def run_ivp(p, times, method, rtol, atol, repeat):
     return best, Y
 
 
+def run_eig(p, repeat):
+    """NumPy's (LAPACK) eigenvalues and eigenvectors of the same state matrix: the work of
+    excavator-dyn's complex-modes stage, timed on its own."""
+    A = state_matrix(p)
+    best = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        np.linalg.eig(A)
+        dt = time.perf_counter() - t0
+        best = dt if best is None else min(best, dt)
+    return best
+
+
+STAGES = ["assembly_s", "normal_modes_s", "complex_modes_s", "exact_setup_s",
+          "exact_sampling_s", "classical_s", "direct_s", "indicators_s", "output_s"]
+
+
 def rel_err(q, ref):
     """Per coordinate max |q - ref| / max |ref|, the scale floored at 1e-8 of the largest
     coordinate's (as excavator-dyn's cross-check does: a coordinate the motion has barely
@@ -179,12 +196,14 @@ def rel_err(q, ref):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--bin", default=os.path.join(ROOT, "target/release/excavator-dyn"))
-    ap.add_argument("--sizes", default="60,600")
+    ap.add_argument("--sizes", default="60,600,2000")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--rtol", type=float, default=1e-8)
     ap.add_argument("--atol", type=float, default=1e-10)
-    ap.add_argument("--skip-radau-above", type=int, default=600,
-                    help="skip SciPy Radau above this many DOF (minutes per run)")
+    ap.add_argument("--skip-radau-above", type=int, default=2000,
+                    help="skip SciPy Radau above this many DOF")
+    ap.add_argument("--skip-eig-above", type=int, default=2000,
+                    help="skip NumPy's eig of the state matrix above this many DOF")
     args = ap.parse_args()
     rng = np.random.default_rng(2018)
     problems = [default_machine(args.bin)]
@@ -210,8 +229,14 @@ def main():
             ts = f"{t * 1e3:11.2f}" if t is not None else " " * 11
             ratio = f"{t / t_ours:8.1f}x" if t is not None and name.startswith("scipy") else " " * 9
             print(f"{p['name']:<24} {name:<22} {ts} {ratio} {err:12.2e}")
-        print(f"{'':<24} (excavator-dyn in-process wall time {summary['wall_time_s'] * 1e3:.2f} ms;"
-              f" ratio = SciPy time / excavator-dyn process time)")
+        timings = summary["timings"]
+        print(f"{'':<24} excavator-dyn in process: {summary['wall_time_s'] * 1e3:.2f} ms; by stage [ms]: "
+              + ", ".join(f"{k[:-2]} {timings[k] * 1e3:.1f}" for k in STAGES))
+        if n <= args.skip_eig_above:
+            t_eig = run_eig(p, min(args.repeat, 2 if n < 1000 else 1))
+            print(f"{'':<24} numpy eig of the {2 * n}-state matrix (our complex_modes stage): "
+                  f"{t_eig * 1e3:.1f} ms against our {timings['complex_modes_s'] * 1e3:.1f} ms")
+        print(f"{'':<24} ratio = SciPy time / excavator-dyn process time\n")
     return 0
 
 
