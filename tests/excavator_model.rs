@@ -660,3 +660,31 @@ fn provenance_notes_must_carry_a_tag() {
         "{v:?}"
     );
 }
+
+/// Found by fuzzing: every field finite and positive, the machine out of any physical scale
+/// (M loses its definiteness to rounding). Refused at validation, not after the stream starts.
+#[test]
+fn machine_out_of_any_physical_scale_is_refused_before_running() {
+    let cases = [
+        (
+            r#""t_m": [0.60, 0.25], "mass_kg": 540"#,
+            r#""t_m": [0.60, 1e10], "mass_kg": 540"#,
+        ),
+        (
+            r#""mass_kg": 810, "j_y_kg_m2": 650"#,
+            r#""mass_kg": 810, "j_y_kg_m2": 6.5e46"#,
+        ),
+    ];
+    for (from, to) in cases {
+        assert!(examples::EXCAVATOR_16T_JSON.contains(from), "{from}");
+        let text = examples::EXCAVATOR_16T_JSON.replacen(from, to, 1);
+        let req = RunRequest::parse(text.as_bytes()).expect("the shape is valid");
+        match excavator_dyn::pipeline::prepare(req, &Default::default()) {
+            Err(InputError::Invalid(v)) => {
+                assert_eq!(v[0].pointer, "/model", "{v:?}");
+                assert!(v[0].detail.contains("out of any physical scale"), "{v:?}");
+            }
+            other => panic!("{to}: expected a refusal, got {:?}", other.map(|_| ())),
+        }
+    }
+}

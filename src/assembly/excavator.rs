@@ -121,6 +121,45 @@ pub fn cylinder_damping(cyl: &Cylinder, eta: f64) -> f64 {
     std::f64::consts::PI * eta * cyl.piston_length_m * d * d / (gap * gap) * (3.0 + 0.75 * d / gap)
 }
 
+/// Largest accepted condition number of an excavator's assembled M.
+const MAX_MASS_CONDITION: f64 = 1e12;
+
+/// Every field can be finite and positive while the machine is out of any physical scale
+/// (a mass-centre offset of 1e10 m beside members of a few metres, an inertia of 1e46 kg m²):
+/// M then loses its definiteness to rounding, or an entry overflows. Refuse such a model
+/// here, with its pointer, rather than let the analysis fail after the stream has started.
+fn check_assembled(sys: &LinearSystem, at: &str) -> Result<(), Vec<Violation>> {
+    for (name, m) in [("M", &sys.m), ("F", &sys.f), ("K", &sys.k)] {
+        if m.iter().any(|v| !v.is_finite()) {
+            return Err(vec![Violation::new(
+                at,
+                format!("the assembled {name} has a non-finite entry: a dimension, mass or inertia is out of any physical scale"),
+            )]);
+        }
+    }
+    // 6 × 6: the eigenvalues are cheap. A condition number past 1e12 leaves fewer than four
+    // significant digits to the integrator's Newton solves (the 16 t machine's is about 1e3).
+    let eig = sys.m.clone().symmetric_eigenvalues();
+    let (lo, hi) = (eig.min(), eig.max());
+    if !(lo > 0.0 && hi / lo <= MAX_MASS_CONDITION) {
+        let why = if lo > 0.0 {
+            format!(
+                "its condition number {:.3e} exceeds {MAX_MASS_CONDITION:e}",
+                hi / lo
+            )
+        } else {
+            "it is not positive definite".to_string()
+        };
+        return Err(vec![Violation::new(
+            at,
+            format!(
+                "the assembled mass matrix M has eigenvalues {lo:.3e} … {hi:.3e}: {why}; a mass, inertia or mass-centre offset is out of any physical scale"
+            ),
+        )]);
+    }
+    Ok(())
+}
+
 /// Validate and assemble an excavator. `at` is the model's pointer (`/model`).
 pub fn assemble(
     model: &ExcavatorModel,
@@ -446,6 +485,7 @@ pub fn assemble(
         f,
         k,
     };
+    check_assembled(&system, at)?;
     let assembly = ExcavatorAssembly {
         total_mass_kg: total_mass,
         derived,
