@@ -56,5 +56,5 @@ services:
           memory: 64M
         limits:
           cpus: "2"
-          memory: 256M
+          memory: 384M
           pids: 256
