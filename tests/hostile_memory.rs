@@ -4,6 +4,8 @@
 //!
 //! `cargo test --release --test hostile_memory -- --nocapture` prints the RSS of each pass.
 
+mod common;
+
 use reqwest::header::CONTENT_TYPE;
 use reqwest::{Client, StatusCode};
 use serde_json::Value;
@@ -246,45 +248,11 @@ async fn check(client: &Client, server: &ServerProcess, case: &Case, path: &str)
     }
 }
 
-/// POST over a plain socket, tolerating the server closing before the body is written;
-/// returns the status code and content type.
+/// [`common::raw_post`], bounded in time.
 async fn raw_post(addr: SocketAddr, path: &str, body: &[u8]) -> (u16, String) {
-    use tokio::io::{AsyncReadExt, AsyncWriteExt};
-    let exchange = async {
-        let mut sock = tokio::net::TcpStream::connect(addr)
-            .await
-            .expect("connects");
-        let head = format!(
-            "POST {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\n\
-             Content-Length: {}\r\nConnection: close\r\n\r\n",
-            body.len()
-        );
-        sock.write_all(head.as_bytes())
-            .await
-            .expect("headers go out");
-        let _ = sock.write_all(body).await; // may fail once the server has answered
-        let mut buf = Vec::new();
-        let _ = sock.read_to_end(&mut buf).await;
-        buf
-    };
-    let buf = tokio::time::timeout(HANG, exchange)
+    tokio::time::timeout(HANG, common::raw_post(&addr.to_string(), path, body))
         .await
-        .unwrap_or_else(|_| panic!("no answer to a large body on {path}"));
-    let text = String::from_utf8_lossy(&buf);
-    let code = text
-        .split_whitespace()
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .unwrap_or(0);
-    let ctype = text
-        .lines()
-        .find_map(|l| {
-            let (k, v) = l.split_once(':')?;
-            k.eq_ignore_ascii_case("content-type")
-                .then(|| v.trim().to_string())
-        })
-        .unwrap_or_default();
-    (code, ctype)
+        .unwrap_or_else(|_| panic!("no answer to a large body on {path}"))
 }
 
 async fn healthz(client: &Client, server: &mut ServerProcess) {

@@ -1,6 +1,9 @@
 //! `POST /v1/sweeps` and `POST /v1/measurements` through the real server on port 0, and
 //! the hostile-request corpus of `tests/hostile/corpus.json` against every POST endpoint.
 
+mod common;
+
+use common::raw_post;
 use excavator_dyn::service::{self, Config, ServerHandle};
 use reqwest::header::{ACCEPT, CONTENT_TYPE};
 use reqwest::{Client, StatusCode};
@@ -253,40 +256,4 @@ async fn hostile_corpus_gets_problem_documents() {
         .await
         .unwrap();
     assert_eq!(r.status(), StatusCode::OK, "the server still answers");
-}
-
-/// POST over a plain socket, tolerating the server closing before the body is written;
-/// returns the status code and content type.
-async fn raw_post(base: &str, path: &str, body: &[u8]) -> (u16, String) {
-    use tokio::io::{AsyncReadExt, AsyncWriteExt};
-    let addr = base.trim_start_matches("http://").to_string();
-    let mut sock = tokio::net::TcpStream::connect(&addr)
-        .await
-        .expect("connects");
-    let head = format!(
-        "POST {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\n\
-         Content-Length: {}\r\nConnection: close\r\n\r\n",
-        body.len()
-    );
-    sock.write_all(head.as_bytes())
-        .await
-        .expect("headers go out");
-    let _ = sock.write_all(body).await; // may fail once the server has answered
-    let mut buf = Vec::new();
-    let _ = sock.read_to_end(&mut buf).await;
-    let text = String::from_utf8_lossy(&buf);
-    let code = text
-        .split_whitespace()
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .unwrap_or(0);
-    let ctype = text
-        .lines()
-        .find_map(|l| {
-            let (k, v) = l.split_once(':')?;
-            k.eq_ignore_ascii_case("content-type")
-                .then(|| v.trim().to_string())
-        })
-        .unwrap_or_default();
-    (code, ctype)
 }
