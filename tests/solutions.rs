@@ -2,6 +2,9 @@
 //! matrix exponential computed here (nalgebra `exp` of A t, A built with an explicit
 //! inverse, not through the crate), and the methods against each other.
 
+mod common;
+
+use common::chain6;
 use excavator_dyn::analysis::{self, ModeKind};
 use excavator_dyn::model::{DirectMethod, DirectSettings, Sampling};
 use excavator_dyn::solutions::classical::ClassicalModal;
@@ -28,35 +31,6 @@ fn system(m: &[f64], f: &[f64], k: &[f64]) -> LinearSystem {
 
 fn sdof(m: f64, c: f64, k: f64) -> LinearSystem {
     system(&[m], &[c], &[k])
-}
-
-/// A 6-DOF chain of masses and springs to ground at both ends, with dampers that are not
-/// proportional to M or K (the excavator has 6 DOFs; 12 states).
-fn chain6() -> LinearSystem {
-    let n = 6;
-    let masses = [120.0, 80.0, 60.0, 45.0, 30.0, 20.0];
-    let springs = [9.0e4, 6.0e4, 4.5e4, 3.0e4, 2.0e4, 1.5e4, 1.0e4];
-    let dampers = [300.0, 40.0, 150.0, 20.0, 90.0, 10.0, 60.0];
-    let mut m = DMatrix::zeros(n, n);
-    let mut k = DMatrix::zeros(n, n);
-    let mut f = DMatrix::zeros(n, n);
-    for i in 0..n {
-        m[(i, i)] = masses[i];
-        k[(i, i)] = springs[i] + springs[i + 1];
-        f[(i, i)] = dampers[i] + dampers[i + 1];
-        if i + 1 < n {
-            k[(i, i + 1)] = -springs[i + 1];
-            k[(i + 1, i)] = -springs[i + 1];
-            f[(i, i + 1)] = -dampers[i + 1];
-            f[(i + 1, i)] = -dampers[i + 1];
-        }
-    }
-    LinearSystem {
-        coordinates: (0..n).map(|i| format!("theta{i}")).collect(),
-        m,
-        f,
-        k,
-    }
 }
 
 fn chain6_y0() -> Vec<f64> {

@@ -118,7 +118,12 @@ pub fn respond(
         },
     );
     let body = body_stream(events, encoder, cancel, state.shutdown.abort_signal());
-    let mut response = Body::from_stream(body).into_response();
+    Ok(streaming_response(Body::from_stream(body), format))
+}
+
+/// A streamed body with its media type, not to be cached or buffered on the way.
+pub(super) fn streaming_response(body: Body, format: Format) -> Response {
+    let mut response = body.into_response();
     let headers = response.headers_mut();
     headers.insert(
         header::CONTENT_TYPE,
@@ -127,7 +132,7 @@ pub fn respond(
     headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
     // Reverse proxies (nginx) must pass chunks on as they come.
     headers.insert("x-accel-buffering", HeaderValue::from_static("no"));
-    Ok(response)
+    response
 }
 
 /// The two channels from a computation to its response body.

@@ -6,15 +6,15 @@
 use super::error::ApiError;
 use super::handlers::JsonBody;
 use super::media::{self, Format};
-use super::streaming::{blocking, take_permit, CancelOnDrop};
+use super::streaming::{blocking, streaming_response, take_permit, CancelOnDrop};
 use super::AppState;
 use crate::measure::PreparedMeasurement;
 use crate::pipeline::{Control, Outcome};
 use crate::sweep;
 use axum::body::Body;
 use axum::extract::State;
-use axum::http::{header, HeaderMap, HeaderValue};
-use axum::response::{IntoResponse, Response};
+use axum::http::{header, HeaderMap};
+use axum::response::Response;
 use bytes::Bytes;
 use serde::Serialize;
 use std::ops::ControlFlow;
@@ -96,15 +96,7 @@ where
             .await
             .map(|b| (Ok::<_, std::io::Error>(b), (rx, cancel)))
     });
-    let mut response = Body::from_stream(body).into_response();
-    let headers = response.headers_mut();
-    headers.insert(
-        header::CONTENT_TYPE,
-        HeaderValue::from_static(format.media_type()),
-    );
-    headers.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
-    headers.insert("x-accel-buffering", HeaderValue::from_static("no"));
-    response
+    streaming_response(Body::from_stream(body), format)
 }
 
 /// `POST /v1/sweeps`: one `case` event per case as each finishes, then `sweep_summary`.

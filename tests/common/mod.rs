@@ -4,6 +4,8 @@
 use excavator_dyn::events::{Event, SummaryEvent};
 use excavator_dyn::model::{Limits, RunRequest};
 use excavator_dyn::pipeline::{self, Control, Outcome};
+use excavator_dyn::system::LinearSystem;
+use nalgebra::DMatrix;
 
 /// A 2-DOF, non-proportionally damped system with a displaced start.
 pub const TWO_DOF: &str = r#"{
@@ -14,6 +16,35 @@ pub const TWO_DOF: &str = r#"{
   "initial": {"displacement": {"x1": 0.01}},
   "sampling": {"t_end_s": 5, "interval_s": 0.01}
 }"#;
+
+/// A 6-DOF chain of masses and springs to ground at both ends, with dampers that are not
+/// proportional to M or K (the excavator has 6 DOFs; 12 states).
+pub fn chain6() -> LinearSystem {
+    let n = 6;
+    let masses = [120.0, 80.0, 60.0, 45.0, 30.0, 20.0];
+    let springs = [9.0e4, 6.0e4, 4.5e4, 3.0e4, 2.0e4, 1.5e4, 1.0e4];
+    let dampers = [300.0, 40.0, 150.0, 20.0, 90.0, 10.0, 60.0];
+    let mut m = DMatrix::zeros(n, n);
+    let mut k = DMatrix::zeros(n, n);
+    let mut f = DMatrix::zeros(n, n);
+    for i in 0..n {
+        m[(i, i)] = masses[i];
+        k[(i, i)] = springs[i] + springs[i + 1];
+        f[(i, i)] = dampers[i] + dampers[i + 1];
+        if i + 1 < n {
+            k[(i, i + 1)] = -springs[i + 1];
+            k[(i + 1, i)] = -springs[i + 1];
+            f[(i, i + 1)] = -dampers[i + 1];
+            f[(i + 1, i)] = -dampers[i + 1];
+        }
+    }
+    LinearSystem {
+        coordinates: (0..n).map(|i| format!("theta{i}")).collect(),
+        m,
+        f,
+        k,
+    }
+}
 
 pub fn run_request(req: RunRequest) -> (Vec<Event>, Outcome) {
     let prepared = pipeline::prepare(req, &Limits::default()).expect("valid request");
