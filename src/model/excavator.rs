@@ -119,6 +119,25 @@ pub struct Cylinder {
     pub clearance_reading: ClearanceReading,
     /// Where the cylinder acts: pins, a four-bar linkage, or a given moment arm.
     pub attachment: Attachment,
+    /// Setting of the port relief valves of both chambers [Pa] (default
+    /// [`DEFAULT_CYLINDER_RELIEF_PA`]). Used by the nonlinear model (docs/model.md §10) and by
+    /// the linear model's range check (`linear_valid_until_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relief_pa: Option<f64>,
+}
+
+/// Port relief setting of the manipulator cylinders when a model gives none [Pa]: the 16 t
+/// class's main relief (34.3 MPa, the pressure its digging forces are rated at).
+pub const DEFAULT_CYLINDER_RELIEF_PA: f64 = 34.3e6;
+
+/// Swing (slew motor) relief setting when a model gives none [Pa] (16 t class: 22.55 MPa).
+pub const DEFAULT_SWING_RELIEF_PA: f64 = 22.55e6;
+
+impl Cylinder {
+    /// The relief setting in force [Pa].
+    pub fn relief_setting_pa(&self) -> f64 {
+        self.relief_pa.unwrap_or(DEFAULT_CYLINDER_RELIEF_PA)
+    }
 }
 
 fn one() -> u32 {
@@ -236,6 +255,10 @@ pub struct SlewDrive {
     /// ζ of the slew mode: b2 = 2ζ√(k2·M22).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub damping_ratio: Option<f64>,
+    /// Swing relief setting [Pa] (default [`DEFAULT_SWING_RELIEF_PA`]). The slew stays a
+    /// linear block in every model; the setting is reported beside its pressures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relief_pa: Option<f64>,
 }
 
 /// The tracked support base: two vertical spring-dampers, one under each track, at X = ±a.
@@ -463,6 +486,9 @@ impl ExcavatorModel {
             ),
         }
         c.positive(&format!("{p}/duct_volume_m3"), s.duct_volume_m3);
+        if let Some(r) = s.relief_pa {
+            c.positive(&format!("{p}/relief_pa"), r);
+        }
         match (s.damping_nms_per_rad, s.damping_ratio) {
             (Some(b), None) => {
                 c.non_negative(&format!("{p}/damping_nms_per_rad"), b);
@@ -695,6 +721,9 @@ fn validate_cylinder(c: &mut Checker, p: &str, cyl: &Cylinder, joint: usize) {
     c.non_negative(&format!("{p}/dead_volume_head_m3"), cyl.dead_volume_head_m3);
     c.non_negative(&format!("{p}/dead_volume_rod_m3"), cyl.dead_volume_rod_m3);
     c.positive(&format!("{p}/piston_length_m"), cyl.piston_length_m);
+    if let Some(r) = cyl.relief_pa {
+        c.positive(&format!("{p}/relief_pa"), r);
+    }
     if c.positive(&format!("{p}/clearance_m"), cyl.clearance_m)
         && bore_ok
         && cyl.clearance_m >= cyl.bore_m

@@ -7,11 +7,13 @@
 
 pub mod excavator;
 pub mod matrices;
+pub mod nonlinear;
 pub mod oil;
 pub mod request;
 
 pub use excavator::ExcavatorModel;
 pub use matrices::MatricesModel;
+pub use nonlinear::NonlinearSettings;
 pub use request::{
     Criteria, DirectMethod, DirectSettings, InitialConditions, Limits, RunRequest, Sampling,
 };

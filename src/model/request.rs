@@ -32,6 +32,11 @@ pub struct RunRequest {
     /// Acceptance criteria for CI jobs: the summary carries a verdict for each one given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub criteria: Option<Criteria>,
+    /// Integrate the nonlinear excavator model too (unilateral ground contact, rocking and
+    /// tipping, chamber pressures with relief and cavitation; docs/model.md §10): `{}` for the
+    /// defaults. Excavator models only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nonlinear: Option<super::NonlinearSettings>,
 }
 
 fn default_threshold() -> f64 {
@@ -470,6 +475,15 @@ impl RunRequest {
                     c.finite(p, v);
                 }
             }
+        }
+        if let Some(nl) = &self.nonlinear {
+            if matches!(self.model, Model::Matrices(_)) {
+                c.push(
+                    "/nonlinear",
+                    "the nonlinear model needs an excavator model (kind \"excavator\"): a matrices model is linear by definition",
+                );
+            }
+            nl.check("/nonlinear", &mut c);
         }
         if !c.is_empty() {
             return Err(InputError::Invalid(c.violations));
