@@ -186,7 +186,7 @@ impl Prepared {
             .coordinates
             .iter()
             .map(|c| match (x.is_some(), c.as_str()) {
-                (true, "theta0") => "m",
+                (true, "theta0" | "x1") => "m",
                 (true, _) => "rad",
                 (false, _) => "-",
             })

@@ -1,21 +1,30 @@
-//! Excavator assembly: M, F, K by exact linearization (MODEL.md §2-4), statics and chamber
-//! pressures (§6).
+//! Excavator assembly: M, F, K by exact linearization (docs/model.md §2-4), statics and
+//! chamber pressures (§6), the `winkler` ground law and the `complete` linearization (§10).
 //!
 //! One generic kinematics ([`Chain`]) evaluated with dual numbers gives J_ti, ω_i and i_ci
-//! exactly; with hyper-dual numbers it gives the gravity Hessian. Nothing is differenced.
+//! exactly; with hyper-dual numbers it gives the gravity Hessian and the Hessians of the
+//! cylinder lengths. Nothing is differenced.
 
 use super::kinematics::{Chain, G, P};
 use super::{Chamber, Derived, ExcavatorAssembly, GroundSprings, OilProperties, StaticReactions};
 use crate::error::Violation;
 use crate::model::excavator::{
-    Attachment, ClearanceReading, Cylinder, ExcavatorModel, Footprint, KineticEnergyForm,
+    Attachment, ClearanceReading, Cylinder, ExcavatorModel, Footprint, GroundLaw,
+    KineticEnergyForm, LinearizationForm,
 };
 use crate::system::LinearSystem;
 use nalgebra::DMatrix;
 use num_dual::{Dual64, HyperDual64};
 
-/// The coordinate names, in matrix order (MODEL.md §1).
+/// The coordinate names, in matrix order (docs/model.md §1).
 pub const COORDINATES: [&str; 6] = ["theta0", "theta1", "theta2", "theta3", "theta4", "theta5"];
+
+/// The coordinate the `winkler` ground law appends after `theta5`: horizontal displacement of
+/// the L1 mass centre [m] (docs/model.md §10).
+pub const X1: &str = "x1";
+
+/// Index of `x1` in the matrices of a `winkler` model.
+pub const X1_INDEX: usize = 6;
 
 /// One mass point at rest with its Jacobian rows J_t = ∂r_t/∂q.
 #[derive(Debug, Clone, PartialEq)]
@@ -87,6 +96,23 @@ pub fn gravity_hessian(chain: &Chain) -> Option<DMatrix<f64>> {
             q[j] = q[j].derivative1();
             q[k] = q[k].derivative2();
             let v = chain.gravity_potential(&q)?.eps1eps2;
+            h[(j, k)] = v;
+            h[(k, j)] = v;
+        }
+    }
+    Some(h)
+}
+
+/// The Hessian ∂²c_i/∂q² of cylinder i's pin-to-pin length at q = 0 by hyper-dual numbers
+/// (exact for any attachment the chain knows: pins, four-bar linkage, moment arm).
+pub fn cylinder_length_hessian(chain: &Chain, i: usize) -> Option<DMatrix<f64>> {
+    let mut h = DMatrix::zeros(6, 6);
+    for j in 0..6 {
+        for k in j..6 {
+            let mut q = [HyperDual64::from(0.0); 6];
+            q[j] = q[j].derivative1();
+            q[k] = q[k].derivative2();
+            let v = chain.cylinder_length(i, &q)?.eps1eps2;
             h[(j, k)] = v;
             h[(k, j)] = v;
         }
@@ -183,8 +209,12 @@ pub fn assemble(
         })
     };
 
-    // M: Σ m J_tᵀJ_t + J_y ω ᵀω (MODEL.md §2, eqs. 6-7) and the slew block M22.
-    let mut m = DMatrix::<f64>::zeros(6, 6);
+    let winkler = model.support.ground_law == GroundLaw::Winkler;
+    let n_dofs = if winkler { 7 } else { 6 };
+    let mut notes = Vec::new();
+
+    // M: Σ m J_tᵀJ_t + J_y ω ᵀω (docs/model.md §2, eqs. 6-7) and the slew block M22.
+    let mut m = DMatrix::<f64>::zeros(n_dofs, n_dofs);
     for pt in &lin.points {
         let (jx, jz) = (&pt.dx_dq, &pt.dz_dq);
         for r in 0..6 {
@@ -219,6 +249,16 @@ pub fn assemble(
             .map(|(_, pt)| pt.mass * (pt.at.x - axis).powi(2))
             .sum::<f64>();
     m[(2, 2)] = m22;
+    if winkler {
+        // x1 moves every mass point by (1, 0) and turns nothing: M_xx = Σ m, M_xj = Σ m ∂x/∂q_j.
+        let x = X1_INDEX;
+        m[(x, x)] = lin.points.iter().map(|pt| pt.mass).sum::<f64>();
+        for j in 0..6 {
+            let v: f64 = lin.points.iter().map(|pt| pt.mass * pt.dx_dq[j]).sum();
+            m[(x, j)] = v;
+            m[(j, x)] = v;
+        }
+    }
     let total_mass = chain.total_mass();
     row(
         "m_total",
@@ -277,12 +317,59 @@ pub fn assemble(
     row("k_o", k_o, "N/m", k_src);
     row("b_o", b_o, "N·s/m", b_src);
     row("a", a, "m", "track gauge / 2".into());
-    let mut k = DMatrix::<f64>::zeros(6, 6);
-    let mut f = DMatrix::<f64>::zeros(6, 6);
+    let mut k = DMatrix::<f64>::zeros(n_dofs, n_dofs);
+    let mut f = DMatrix::<f64>::zeros(n_dofs, n_dofs);
     k[(0, 0)] = 2.0 * k_o;
-    k[(1, 1)] = 2.0 * k_o * a * a;
     f[(0, 0)] = 2.0 * b_o;
-    f[(1, 1)] = 2.0 * b_o * a * a;
+    let h = s.centre_height_m;
+    match s.ground_law {
+        GroundLaw::TwoSprings => {
+            k[(1, 1)] = 2.0 * k_o * a * a;
+            f[(1, 1)] = 2.0 * b_o * a * a;
+            if s.tangential_stiffness_n_per_m.is_some() {
+                notes.push("support.tangential_stiffness_n_per_m is used by the winkler ground law only: the two_springs ground has no tangential spring".into());
+            }
+        }
+        GroundLaw::Winkler => {
+            // Each shoe s ∈ [±a − w/2, ±a + w/2] presses on E_ro L per unit width with
+            // penetration θ0 + s θ1; its centre-bottom point (±a, −h) moves x1 + h θ1
+            // horizontally against k_t (docs/model.md §10).
+            let w = s.shoe_width_m;
+            let (k_t, kt_src) = match s.tangential_stiffness_n_per_m {
+                Some(k) => (k, "given".to_string()),
+                None => (k_o, "default: k_o".to_string()),
+            };
+            let rocking = a * a + w * w / 12.0;
+            let x = X1_INDEX;
+            k[(1, 1)] = 2.0 * k_o * rocking + 2.0 * k_t * h * h;
+            k[(1, x)] = 2.0 * k_t * h;
+            k[(x, 1)] = 2.0 * k_t * h;
+            k[(x, x)] = 2.0 * k_t;
+            f[(1, 1)] = 2.0 * b_o * rocking;
+            row("k_t", k_t, "N/m", kt_src);
+            row(
+                "K_ground_11",
+                k[(1, 1)],
+                "N·m/rad",
+                "winkler shoes: 2 k_o (a² + w²/12) + 2 k_t h²".into(),
+            );
+            row(
+                "K_ground_1x",
+                k[(1, x)],
+                "N/rad",
+                "winkler shoes: 2 k_t h (θ1-x1 coupling)".into(),
+            );
+            row(
+                "K_ground_xx",
+                k[(x, x)],
+                "N/m",
+                "winkler shoes: 2 k_t".into(),
+            );
+            notes.push(format!(
+                "ground_law winkler: the coordinate x1 (horizontal displacement of the L1 mass centre, m) follows theta5; each track is a rigid shoe of width {w} m, its bottom h = {h} m below the L1 mass centre, on a Winkler foundation (rocking term k_o w²/12) with a tangential spring k_t = {k_t:.4e} N/m (docs/model.md §10)"
+            ));
+        }
+    }
 
     // Oil.
     row("E_u", e, "Pa", oil.bulk_modulus_source.clone());
@@ -329,7 +416,8 @@ pub fn assemble(
         })
         .collect();
     let mut chambers = Vec::new();
-    let mut notes = Vec::new();
+    // n_c F_c per cylinder: the static force of all the cylinders of a joint (pushing +).
+    let mut held = [0.0; 3];
     for (i, (key, cyl)) in model.cylinders.iter().into_iter().enumerate() {
         let joint = i + 3;
         let n = cyl.count as f64;
@@ -384,6 +472,7 @@ pub fn assemble(
         // Static holding force: F·i_c = ∂E_p,g/∂θ (virtual work), F > 0 pushes (head side).
         let (a1, a2) = (cyl.head_area_m2(), cyl.rod_area_m2());
         let force = grad_v[joint] / ic / n;
+        held[i] = n * force;
         let (p_head, p_rod) = if force >= 0.0 {
             (force / a1, 0.0)
         } else {
@@ -422,7 +511,11 @@ pub fn assemble(
             ));
         }
     }
-    k += &k_grav;
+    for r in 0..6 {
+        for c in 0..6 {
+            k[(r, c)] += k_grav[(r, c)];
+        }
+    }
     for j in 0..6 {
         row(
             &format!("K_grav_{j}{j}"),
@@ -432,8 +525,61 @@ pub fn assemble(
         );
     }
 
-    // Statics (MODEL.md §6).
+    // The two terms of the complete linearization (docs/model.md §10), reported either way.
     let weight = G * total_mass;
+    let mut k_geo = DMatrix::<f64>::zeros(6, 6);
+    for (i, nf) in held.iter().enumerate() {
+        let hess = cylinder_length_hessian(&chain, i)
+            .ok_or_else(|| internal("the cylinder length Hessian cannot be evaluated"))?;
+        k_geo -= hess * *nf;
+    }
+    let k_offset = -weight * h;
+    let mut shares = Vec::new();
+    for j in 3..6 {
+        row(
+            &format!("K_geo_{j}{j}"),
+            k_geo[(j, j)],
+            "N·m/rad",
+            format!(
+                "geometric stiffness of the preloaded cylinder: −n_c F_c ∂²c{j}/∂θ{j}², F_c the static force (pushing +), Hessian exact (hyper-dual)"
+            ),
+        );
+        shares.push(format!(
+            "K_geo_{j}{j} = {:.4e} N·m/rad ({:+.2} % of K{j}{j})",
+            k_geo[(j, j)],
+            100.0 * k_geo[(j, j)] / k[(j, j)]
+        ));
+    }
+    row(
+        "K_offset_11",
+        k_offset,
+        "N·m/rad",
+        format!("−W h: the ground reactions act h = {h} m below the L1 mass centre"),
+    );
+    shares.push(format!(
+        "K_offset_11 = −W h = {k_offset:.4e} N·m/rad ({:+.4} % of K11)",
+        100.0 * k_offset / k[(1, 1)]
+    ));
+    let included = match model.linearization {
+        LinearizationForm::Complete => {
+            for r in 0..6 {
+                for c in 0..6 {
+                    k[(r, c)] += k_geo[(r, c)];
+                }
+            }
+            k[(1, 1)] += k_offset;
+            "included (linearization \"complete\")"
+        }
+        LinearizationForm::Paper => {
+            "not included (linearization \"paper\"; \"complete\" adds them)"
+        }
+    };
+    notes.push(format!(
+        "the two terms the paper's linearization omits (docs/model.md §10), {included}: {}",
+        shares.join(", ")
+    ));
+
+    // Statics (docs/model.md §6).
     let moment: f64 = lin.points.iter().map(|pt| G * pt.mass * pt.at.x).sum();
     let xt = s.tipping_line_m();
     let (mut stab, mut over) = (0.0, 0.0);
@@ -470,7 +616,7 @@ pub fn assemble(
             "K is indefinite (smallest eigenvalue {k_min:.4e}): the pose is statically unstable, gravity's negative stiffness outweighs the springs"
         ));
     }
-    let decoupled = (0..6).all(|j| {
+    let decoupled = (0..n_dofs).all(|j| {
         j == 2
             || [&m, &f, &k]
                 .iter()
@@ -479,8 +625,12 @@ pub fn assemble(
     if decoupled {
         notes.push("theta2 (slew) is decoupled from the in-plane coordinates: M, F, K are block-diagonal {theta2} ⊕ the rest (MODEL.md §2)".into());
     }
+    let mut coordinates: Vec<String> = COORDINATES.iter().map(|s| s.to_string()).collect();
+    if winkler {
+        coordinates.push(X1.to_string());
+    }
     let system = LinearSystem {
-        coordinates: COORDINATES.iter().map(|s| s.to_string()).collect(),
+        coordinates,
         m,
         f,
         k,

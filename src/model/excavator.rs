@@ -36,6 +36,9 @@ pub struct ExcavatorModel {
     /// Which kinetic-energy form to use (DEFAULT-MACHINE.md §5.1); default `rigid_body`.
     #[serde(default)]
     pub kinetic_energy: KineticEnergyForm,
+    /// Which terms the linearization at rest keeps (docs/model.md §10); default `paper`.
+    #[serde(default, skip_serializing_if = "LinearizationForm::is_paper")]
+    pub linearization: LinearizationForm,
     /// Provenance of the numbers, ignored by the computation: a map from a JSON pointer
     /// relative to this model (e.g. `/members/2/mass_kg`; a pointer to an object or array
     /// covers everything below it) to a note that starts with its tag, `[PUB]` published,
@@ -295,6 +298,55 @@ pub struct SupportBase {
     /// X of the tipping line [m]; default the near track's outer edge, a + shoe/2.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tipping_line_x_m: Option<f64>,
+    /// The ground under the tracks (docs/model.md §3, §10); default `two_springs`.
+    #[serde(default, skip_serializing_if = "GroundLaw::is_two_springs")]
+    pub ground_law: GroundLaw,
+    /// k_t: tangential (horizontal) stiffness of the ground under one track [N/m], the
+    /// spring that ties each shoe's centre-bottom point in place; used by the `winkler`
+    /// ground law (default k_o).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tangential_stiffness_n_per_m: Option<f64>,
+}
+
+/// What the tracks stand on in the linear model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum GroundLaw {
+    /// The paper's eq. 11: one vertical spring-damper under each track at X = ±a, attached at
+    /// the L1 mass centre's height (six coordinates, default).
+    #[default]
+    TwoSprings,
+    /// Each track a rigid shoe of width w on a Winkler foundation, its bottom h below the L1
+    /// mass centre, tied horizontally by a tangential spring k_t: the nonlinear model's
+    /// ground linearized at rest (docs/model.md §10). Adds the coordinate `x1` [m], the
+    /// horizontal displacement of the L1 mass centre, after `theta5`; K on (θ0, θ1, x1):
+    /// 2k_o, 2k_o(a² + w²/12) + 2k_t h², 2k_t h (θ1-x1), 2k_t.
+    Winkler,
+}
+
+impl GroundLaw {
+    fn is_two_springs(&self) -> bool {
+        *self == GroundLaw::TwoSprings
+    }
+}
+
+/// Which second-order terms the linear model keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LinearizationForm {
+    /// The paper's K = K_base + K_act + K_grav (default).
+    #[default]
+    Paper,
+    /// The paper's K plus the two terms it omits: the geometric stiffness of the preloaded
+    /// cylinders, −Σ n_i F_i ∂²c_i/∂q², and −W h in K11 (the ground reactions act h below
+    /// the L1 mass centre). This is the nonlinear model's exact linearization at rest.
+    Complete,
+}
+
+impl LinearizationForm {
+    fn is_paper(&self) -> bool {
+        *self == LinearizationForm::Paper
+    }
 }
 
 impl SupportBase {
@@ -542,6 +594,9 @@ impl ExcavatorModel {
                 p,
                 "give exactly one of b_o_ns_per_m and damping_modulus_s (b_o = 2·k_o·E_po, eq. 14)",
             ),
+        }
+        if let Some(k) = s.tangential_stiffness_n_per_m {
+            c.positive(&format!("{p}/tangential_stiffness_n_per_m"), k);
         }
         if let Some(x) = s.tipping_line_x_m {
             if c.finite(&format!("{p}/tipping_line_x_m"), x) && gauge_ok && shoe_ok {
