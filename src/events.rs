@@ -214,6 +214,20 @@ pub struct StabilitySummary {
     /// when the far track never unloads). Below 1: the run's disturbance lifts the track.
     pub lift_off_scale: Option<f64>,
     pub static_stability_ratio: f64,
+    /// The machine cannot stand at rest on unilateral ground (static stability ratio below
+    /// 1, or a negative far-track reaction at rest): the linear results describe small
+    /// motion about a state that is not an equilibrium and are to be read as such.
+    pub statically_unstable: bool,
+    /// The first sample time at which the linear (exact) solution leaves the range of its
+    /// model: the far track's reaction ≤ 0 (lift-off), or a chamber's pressure, counted from
+    /// the nonlinear model's rest state (unloaded chambers at the base pressure), ≤ 0
+    /// (cavitation) or ≥ its relief setting (relief) [s]; null when none does.
+    pub linear_valid_until_s: Option<f64>,
+    /// What left the range there, e.g. `lift_off: far track`, `cavitation: boom rod`,
+    /// `relief: boom head` (several joined by `; `); null when nothing did.
+    pub linear_valid_reason: Option<String>,
+    /// What the range check means and where to go past it (the `nonlinear` option).
+    pub linear_valid_note: String,
 }
 
 /// Dynamic pressure in one chamber.

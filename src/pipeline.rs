@@ -351,6 +351,7 @@ impl Prepared {
                 statics: x.statics.clone(),
                 ground: x.ground.clone(),
                 chambers: x.chambers.clone(),
+                base_pressure_pa: req.nonlinear.clone().unwrap_or_default().base_pressure_pa,
             });
         let method = req.direct.method;
         let has_direct = method != DirectMethod::None;

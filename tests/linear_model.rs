@@ -446,3 +446,225 @@ fn cli_runs_the_winkler_model() {
     assert_eq!(summary["event"], "summary");
     assert!(summary["coordinates"]["x1"]["peak"].as_f64().unwrap() > 0.0);
 }
+
+// ------------------------------------------------------------ where the linear model holds
+
+fn stability(events: &[Event]) -> &excavator_dyn::events::StabilitySummary {
+    summary(events).stability.as_ref().expect("excavator")
+}
+
+fn linear_run(boom_rate: f64, t_end_s: f64, interval_s: f64) -> Vec<Event> {
+    let mut req = default_request(80.0);
+    req.direct.method = DirectMethod::None;
+    req.sampling.t_end_s = t_end_s;
+    req.sampling.interval_s = interval_s;
+    let ic = req.initial.get_or_insert_with(Default::default);
+    ic.velocity.insert("theta3".into(), boom_rate);
+    run_request(req).0
+}
+
+/// The nonlinear model's rest pressures, written out here: of each cylinder's chambers the
+/// unloaded one at p_b, the loaded one at p_static + p_b A_other / A (docs/model.md §10).
+fn reference_rest_pressures(m: &ExcavatorModel, asm: &ExcavatorAssembly, pb: f64) -> Vec<f64> {
+    let mut out = Vec::new();
+    for (i, (_, cyl)) in m.cylinders.iter().into_iter().enumerate() {
+        let (a1, a2) = (cyl.head_area_m2(), cyl.rod_area_m2());
+        let (head, rod) = (&asm.chambers[2 * i], &asm.chambers[2 * i + 1]);
+        assert!(head.name.ends_with("head") && rod.name.ends_with("rod"));
+        if rod.static_pressure_pa > 0.0 {
+            out.extend([pb, rod.static_pressure_pa + pb * a1 / a2]);
+        } else {
+            out.extend([head.static_pressure_pa + pb * a2 / a1, pb]);
+        }
+    }
+    out
+}
+
+/// The default run, sampled finely over its first 10 ms, against the first instant found
+/// here from the streamed samples themselves.
+#[test]
+fn linear_valid_until_is_the_first_sample_out_of_range() {
+    let m = model_of(&default_request(80.0));
+    let (_, asm) = build(GroundLaw::TwoSprings, LinearizationForm::Paper);
+    let rest = reference_rest_pressures(&m, &asm, 0.5e6);
+    let events = linear_run(-2.0, 0.01, 1e-5);
+    let mut first: Option<(f64, Vec<String>)> = None;
+    for e in &events {
+        let Event::Sample(s) = e else { continue };
+        let mut out = Vec::new();
+        if s.far_track_n.expect("excavator") <= 0.0 {
+            out.push("lift_off: far track".to_string());
+        }
+        for (j, ch) in asm.chambers.iter().enumerate() {
+            let p = rest[j] + ch.dp_per_rad * s.exact[ch.coordinate];
+            if p <= 0.0 {
+                out.push(format!("cavitation: {}", ch.name));
+            } else if p >= 34.3e6 {
+                out.push(format!("relief: {}", ch.name));
+            }
+        }
+        if !out.is_empty() {
+            first = Some((s.t, out));
+            break;
+        }
+    }
+    let (t, what) = first.expect("the paper's disturbance leaves the linear range");
+    let st = stability(&events);
+    assert_eq!(st.linear_valid_until_s, Some(t));
+    assert_eq!(
+        st.linear_valid_reason.as_deref(),
+        Some(what.join("; ").as_str())
+    );
+    // The boom rod chamber (no load at rest, 0.5 MPa) cavitates within 0.1 ms; the far track
+    // lifts at about 1.5 ms.
+    assert!(t < 2e-4, "{t}");
+    assert_eq!(what, ["cavitation: boom rod"]);
+    assert!(st.linear_valid_note.contains("\"nonlinear\": {}"));
+
+    // At the default sampling (5 ms) it is the first sample after the start, with every
+    // limit already passed there.
+    let events = linear_run(-2.0, 10.0, 0.005);
+    let st = stability(&events);
+    assert_eq!(st.linear_valid_until_s, Some(0.005));
+    let reason = st.linear_valid_reason.as_deref().unwrap();
+    assert!(reason.contains("lift_off") && reason.contains("cavitation: boom rod"));
+}
+
+#[test]
+fn linear_valid_until_is_null_for_a_tiny_disturbance() {
+    let st = stability(&linear_run(-2e-4, 10.0, 0.005)).clone();
+    assert_eq!(st.linear_valid_until_s, None);
+    assert_eq!(st.linear_valid_reason, None);
+    assert!(st.linear_valid_note.contains("stays in its range"));
+    assert!(!st.lift_off);
+}
+
+/// The response is linear in the disturbance, so the scale at which the first limit is
+/// reached follows from one run's extremes: 3 % below it the run stays in range, 3 % above
+/// it does not, and the reason names the chamber (or the track) that sets the limit.
+#[test]
+fn linear_range_threshold_follows_from_linearity() {
+    let m = model_of(&default_request(80.0));
+    let (_, asm) = build(GroundLaw::TwoSprings, LinearizationForm::Paper);
+    let rest = reference_rest_pressures(&m, &asm, 0.5e6);
+    let events = linear_run(-2.0, 10.0, 0.005);
+    let s = summary(&events);
+    let st = s.stability.as_ref().unwrap();
+    let mut limits = vec![(
+        st.lift_off_scale.unwrap(),
+        "lift_off: far track".to_string(),
+    )];
+    for (j, p) in s.pressures.iter().enumerate() {
+        let (lo, hi) = (p.min_pa - p.static_pa, p.max_pa - p.static_pa);
+        if lo < 0.0 {
+            limits.push((rest[j] / -lo, format!("cavitation: {}", p.name)));
+        }
+        if hi > 0.0 {
+            limits.push(((34.3e6 - rest[j]) / hi, format!("relief: {}", p.name)));
+        }
+    }
+    let (scale, why) = limits
+        .iter()
+        .cloned()
+        .fold((f64::INFINITY, String::new()), |a, b| {
+            if b.0 < a.0 {
+                b
+            } else {
+                a
+            }
+        });
+    assert_eq!(why, "cavitation: boom rod");
+    let below = stability(&linear_run(-2.0 * scale * 0.97, 10.0, 0.005)).clone();
+    assert_eq!(
+        below.linear_valid_until_s, None,
+        "{:?}",
+        below.linear_valid_reason
+    );
+    let above = stability(&linear_run(-2.0 * scale * 1.03, 10.0, 0.005)).clone();
+    assert!(above.linear_valid_until_s.is_some());
+    assert_eq!(above.linear_valid_reason.as_deref(), Some(why.as_str()));
+}
+
+/// A given relief setting is the one checked: the boom head rests at 10.05 MPa (9.78 MPa
+/// static plus the base pressure's share); with its relief at 10.1 MPa a disturbance of
+/// 0.12 % of the paper's (+0.08 MPa in the head, −0.35 MPa in the rod) opens it before
+/// anything cavitates or lifts.
+#[test]
+fn a_lower_relief_setting_is_reached_first() {
+    let mut req = default_request(80.0);
+    req.direct.method = DirectMethod::None;
+    let ic = req.initial.get_or_insert_with(Default::default);
+    ic.velocity.insert("theta3".into(), -2.0 * 1.2e-3);
+    if let Model::Excavator(m) = &mut req.model {
+        m.cylinders.boom.relief_pa = Some(10.1e6);
+    }
+    let st = stability(&run_request(req.clone()).0).clone();
+    assert_eq!(
+        st.linear_valid_reason.as_deref(),
+        Some("relief: boom head"),
+        "{st:?}"
+    );
+    assert!(st.linear_valid_until_s.unwrap() > 0.0);
+    // The default setting is not reached by the same disturbance.
+    if let Model::Excavator(m) = &mut req.model {
+        m.cylinders.boom.relief_pa = None;
+    }
+    let st = stability(&run_request(req).0).clone();
+    assert_eq!(st.linear_valid_until_s, None, "{st:?}");
+}
+
+fn unstable_request() -> RunRequest {
+    let mut req = default_request(80.0);
+    req.direct.method = DirectMethod::None;
+    req.sampling.t_end_s = 1.0;
+    // A heavy load at the bucket, 9 m out: the overturning moment beats the stabilizing one.
+    if let Model::Excavator(m) = &mut req.model {
+        m.payload = Some(excavator_dyn::model::excavator::Payload::PointMass {
+            mass_kg: 6000.0,
+            at_m: [0.5, 0.0],
+        });
+    }
+    req
+}
+
+#[test]
+fn statically_unstable_machine_is_accepted_and_flagged() {
+    let req = unstable_request();
+    let (_, asm) = assemble(&model_of(&req), "/model").expect("accepted by validation");
+    let st = &asm.statics;
+    // The stability ratio from its definition, about the tipping line.
+    assert!(st.stability_ratio < 1.0, "ratio {}", st.stability_ratio);
+    assert!(st.far_track_n < 0.0);
+    let (events, _) = run_request(req.clone());
+    let flags = stability(&events);
+    assert!(flags.statically_unstable);
+    assert!(system_event(&events)
+        .notes
+        .iter()
+        .any(|n| n.contains("statically unstable")));
+    // The default machine is not flagged.
+    let st = stability(&linear_run(-2.0, 0.1, 0.005)).clone();
+    assert!(!st.statically_unstable && st.static_stability_ratio > 1.0);
+    // The CLI's validation accepts it too.
+    let json = serde_json::to_string(&req).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_excavator-dyn"))
+        .args(["validate", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("binary runs");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(json.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

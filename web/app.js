@@ -736,6 +736,24 @@ function drawTables(runs) {
         return s.static_stability_ratio == null ? "∞ (no overturning)" : fmt(s.static_stability_ratio);
       },
     ],
+    [
+      "Linear model valid until [s]",
+      (r) => {
+        const s = r.summary?.stability;
+        if (!s || !("linear_valid_until_s" in s)) return "—";
+        return s.linear_valid_until_s == null ? "whole run" : `${fmt(s.linear_valid_until_s)} (${s.linear_valid_reason})`;
+      },
+      (r) => (r.summary?.stability?.linear_valid_until_s != null ? "warn" : null),
+    ],
+    [
+      "Statically unstable",
+      (r) => {
+        const s = r.summary?.stability;
+        if (!s || !("statically_unstable" in s)) return "—";
+        return s.statically_unstable ? "YES — cannot stand at rest" : "no";
+      },
+      (r) => (r.summary?.stability?.statically_unstable ? "warn" : null),
+    ],
     ["Near-track maximum [kN]", (r) => kn(r.summary?.stability?.near_track_max_n)],
     [
       "Cross-check: max |direct − exact| / max |exact|",

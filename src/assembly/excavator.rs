@@ -484,12 +484,16 @@ pub fn assemble(
             coordinate: joint,
             static_pressure_pa: p_head,
             dp_per_rad: -e * a1 * ic / v1,
+            area_m2: a1,
+            relief_pa: cyl.relief_setting_pa(),
         });
         chambers.push(Chamber {
             name: format!("{key} rod"),
             coordinate: joint,
             static_pressure_pa: p_rod,
             dp_per_rad: e * a2 * ic / v2,
+            area_m2: a2,
+            relief_pa: cyl.relief_setting_pa(),
         });
         row(
             &format!("p_{joint}1"),
@@ -604,10 +608,10 @@ pub fn assemble(
             f64::INFINITY
         },
     };
-    if statics.far_track_n < 0.0 {
+    if statics.statically_unstable() {
         notes.push(format!(
-            "the far track carries {:.0} N at rest: the machine tips over statically",
-            statics.far_track_n
+            "statically unstable: the static stability ratio is {:.3} and the far track carries {:.0} N at rest (the machine tips over statically when the ratio is below 1 or the far track's reaction below 0); the linear results describe small motion about a rest state that real, unilateral ground cannot hold and are flagged (summary.stability.statically_unstable); run with \"nonlinear\": {{}} to see it tip",
+            statics.stability_ratio, statics.far_track_n
         ));
     }
     let k_min = k.clone().symmetric_eigenvalues().min();

@@ -84,6 +84,14 @@ pub struct StaticReactions {
     pub stability_ratio: f64,
 }
 
+impl StaticReactions {
+    /// The machine cannot stand at rest on unilateral ground: the static stability ratio is
+    /// below 1 (the mass centre beyond the tipping line) or the far track would have to pull.
+    pub fn statically_unstable(&self) -> bool {
+        self.stability_ratio < 1.0 || self.far_track_n < 0.0
+    }
+}
+
 /// Two vertical ground springs at X = ±a (eq. 11, 14).
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct GroundSprings {
@@ -106,6 +114,10 @@ pub struct Chamber {
     pub static_pressure_pa: f64,
     /// Pressure change per radian of the joint coordinate [Pa/rad] (sign included).
     pub dp_per_rad: f64,
+    /// Area the chamber's pressure acts on, one cylinder [m²] (A1 head, A2 rod).
+    pub area_m2: f64,
+    /// Setting of the chamber's port relief valve [Pa] (the cylinder's `relief_pa`).
+    pub relief_pa: f64,
 }
 
 /// Oil properties of the run (MODEL.md §5).

@@ -1,7 +1,7 @@
 //! Stage 5: indicators, accumulated sample by sample so that a run of any length streams
 //! in constant memory (MODEL.md §6-7): peak, RMS, dominant period, damping time, the
-//! cross-check, the far-track reaction and stability margin, chamber pressures, and the
-//! acceptance verdict.
+//! cross-check, the far-track reaction and stability margin, chamber pressures, the instant
+//! the linear solution leaves its range, and the acceptance verdict.
 
 mod criteria;
 
@@ -148,6 +148,33 @@ pub struct MachineIndicators {
     pub statics: StaticReactions,
     pub ground: GroundSprings,
     pub chambers: Vec<Chamber>,
+    /// Pressure of a chamber that holds no load at rest [Pa] (the nonlinear model's base
+    /// pressure), for the range check of the linear solution.
+    pub base_pressure_pa: f64,
+}
+
+/// The chamber pressures the nonlinear model starts from (docs/model.md §10): of each
+/// cylinder's two chambers the unloaded one sits at the base pressure p_b and the loaded one
+/// carries the static force on top of what p_b pushes back (p_static + p_b A_other / A), so
+/// that the force is unchanged. A cylinder holding no force counts as pushing.
+pub fn rest_pressures(chambers: &[Chamber], base_pressure_pa: f64) -> Vec<f64> {
+    let pb = base_pressure_pa;
+    let mut out: Vec<f64> = chambers.iter().map(|c| c.static_pressure_pa).collect();
+    for (j, pair) in chambers.chunks(2).enumerate() {
+        let [head, rod] = pair else { continue };
+        if head.coordinate != rod.coordinate {
+            continue;
+        }
+        let force = head.static_pressure_pa * head.area_m2 - rod.static_pressure_pa * rod.area_m2;
+        let (p_head, p_rod) = if force >= 0.0 {
+            ((force + pb * rod.area_m2) / head.area_m2, pb)
+        } else {
+            (pb, (-force + pb * head.area_m2) / rod.area_m2)
+        };
+        out[2 * j] = p_head;
+        out[2 * j + 1] = p_rod;
+    }
+    out
 }
 
 #[derive(Debug, Clone)]
@@ -157,6 +184,10 @@ struct StabilityAcc {
     near_max: f64,
     pressure_min: Vec<f64>,
     pressure_max: Vec<f64>,
+    /// Rest pressure minus static pressure per chamber (the base pressure's share).
+    rest_offset: Vec<f64>,
+    /// First sample outside the linear range and what was outside there.
+    invalid_from: Option<(f64, Vec<String>)>,
 }
 
 /// Accumulates every indicator over the samples of one run.
@@ -191,6 +222,11 @@ impl Indicators {
         let n = names.len();
         let machine = machine.map(|m| {
             let np = m.chambers.len();
+            let rest_offset = rest_pressures(&m.chambers, m.base_pressure_pa)
+                .iter()
+                .zip(&m.chambers)
+                .map(|(p, c)| p - c.static_pressure_pa)
+                .collect();
             (
                 m,
                 StabilityAcc {
@@ -199,6 +235,8 @@ impl Indicators {
                     near_max: f64::NEG_INFINITY,
                     pressure_min: vec![f64::INFINITY; np],
                     pressure_max: vec![f64::NEG_INFINITY; np],
+                    rest_offset,
+                    invalid_from: None,
                 },
             )
         });
@@ -252,10 +290,25 @@ impl Indicators {
             s.far_min_time = t;
         }
         s.near_max = s.near_max.max(near);
+        let mut outside = Vec::new();
+        if s.invalid_from.is_none() && far <= 0.0 {
+            outside.push("lift_off: far track".to_string());
+        }
         for (j, ch) in m.chambers.iter().enumerate() {
             let p = ch.static_pressure_pa + ch.dp_per_rad * exact[ch.coordinate];
             s.pressure_min[j] = s.pressure_min[j].min(p);
             s.pressure_max[j] = s.pressure_max[j].max(p);
+            if s.invalid_from.is_none() {
+                let from_rest = p + s.rest_offset[j];
+                if from_rest <= 0.0 {
+                    outside.push(format!("cavitation: {}", ch.name));
+                } else if from_rest >= ch.relief_pa {
+                    outside.push(format!("relief: {}", ch.name));
+                }
+            }
+        }
+        if !outside.is_empty() {
+            s.invalid_from = Some((t, outside));
         }
         Some(far)
     }
@@ -302,6 +355,21 @@ impl Indicators {
             None => (None, Vec::new()),
             Some((m, s)) => {
                 let far_static = m.statics.far_track_n;
+                let unstable = m.statics.statically_unstable();
+                let (valid_until, reason) = match &s.invalid_from {
+                    Some((t, what)) => (Some(*t), Some(what.join("; "))),
+                    None => (None, None),
+                };
+                let pb = m.base_pressure_pa / 1e6;
+                let valid_note = match valid_until {
+                    Some(t) => format!(
+                        "past {t} s ({}) the linear model leaves its range; run with \"nonlinear\": {{}} for unilateral contact, cavitation and relief (checked at the samples: far-track reaction ≤ 0, a chamber's pressure from the nonlinear model's rest state, unloaded chambers at {pb} MPa, ≤ 0 or ≥ its relief setting)",
+                        reason.as_deref().unwrap_or_default()
+                    ),
+                    None => format!(
+                        "the linear solution stays in its range at every sample: the far track stays down and every chamber's pressure (from the nonlinear model's rest state, unloaded chambers at {pb} MPa) stays above 0 and below its relief setting"
+                    ),
+                };
                 let stability = StabilitySummary {
                     far_track_static_n: far_static,
                     far_track_min_n: s.far_min,
@@ -312,6 +380,10 @@ impl Indicators {
                     lift_off_scale: (s.far_min < far_static && far_static > 0.0)
                         .then(|| far_static / (far_static - s.far_min)),
                     static_stability_ratio: m.statics.stability_ratio,
+                    statically_unstable: unstable,
+                    linear_valid_until_s: valid_until,
+                    linear_valid_reason: reason,
+                    linear_valid_note: valid_note,
                 };
                 let pressures = m
                     .chambers
