@@ -668,3 +668,51 @@ fn statically_unstable_machine_is_accepted_and_flagged() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// The real service: a `winkler` + `complete` run streams seven coordinates and the range
+/// check; a negative tangential stiffness is a 422 naming its pointer.
+#[tokio::test]
+async fn service_runs_the_winkler_model_and_reports_the_range() {
+    use excavator_dyn::service::{self, Config};
+    let config = Config {
+        addr: "127.0.0.1:0".into(),
+        ..Config::default()
+    };
+    let (addr, _handle) = service::spawn(config).await.expect("the server starts");
+    let url = format!("http://{addr}/v1/runs");
+    let mut json =
+        serde_json::to_value(request(GroundLaw::Winkler, LinearizationForm::Complete)).unwrap();
+    json["sampling"]["t_end_s"] = 0.5.into();
+    let client = reqwest::Client::new();
+    let post = |body: String| {
+        client
+            .post(&url)
+            .header("content-type", "application/json")
+            .body(body)
+            .send()
+    };
+    let r = post(json.to_string()).await.expect("sent");
+    assert_eq!(r.status().as_u16(), 200);
+    let text = r.text().await.unwrap();
+    let events: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(events[1]["coordinates"][X], "x1");
+    let st = &events.last().unwrap()["stability"];
+    assert_eq!(st["linear_valid_until_s"], 0.005);
+    assert!(st["linear_valid_reason"]
+        .as_str()
+        .unwrap()
+        .contains("cavitation: boom rod"));
+    assert_eq!(st["statically_unstable"], false);
+    json["model"]["support"]["tangential_stiffness_n_per_m"] = (-5.0).into();
+    let r = post(json.to_string()).await.expect("sent");
+    assert_eq!(r.status().as_u16(), 422);
+    let p: serde_json::Value = r.json().await.unwrap();
+    assert!(
+        p.to_string()
+            .contains("/model/support/tangential_stiffness_n_per_m"),
+        "{p}"
+    );
+}
