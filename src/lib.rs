@@ -11,6 +11,7 @@
 
 pub mod analysis;
 pub mod assembly;
+pub mod budget;
 pub mod cli;
 pub mod error;
 pub mod events;

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
 
 /// A sweep request.
@@ -168,11 +168,25 @@ pub struct CoordinateRanges {
     pub damping_time_s: Option<MinMax>,
 }
 
-/// A validated sweep: every case of the shard prepared (so a bad value is refused up front).
+/// A validated sweep. Every case of the shard has been checked as a run request (schema,
+/// settings, limits) and their total cost bounded, one at a time, before anything is
+/// assembled; small cases were also assembled and dropped, so that their physics is refused
+/// up front too. Cases are prepared again, lazily, as [`PreparedSweep::run`] reaches them:
+/// at most one per worker exists at a time.
 pub struct PreparedSweep {
     pub header: SweepHeader,
-    pub cases: Vec<(usize, BTreeMap<String, Value>, Prepared)>,
+    base: Value,
+    lists: Vec<Vec<Value>>,
+    /// The indices of this shard's cases, in order.
+    indices: Vec<usize>,
+    limits: Limits,
+    /// Σ over the cases of [`crate::budget::run_cost`].
+    pub cost: f64,
 }
+
+/// Cases assembled during validation when their assembly is at most this many bytes
+/// (about 140 DOFs): cheap to build and drop, and their physics refused with a 422.
+const VALIDATE_ASSEMBLY_BYTES: usize = 1 << 20;
 
 fn expand(v: &Values) -> Vec<Value> {
     match v {
@@ -224,6 +238,16 @@ pub fn prepare(
     bytes: &[u8],
     limits: &Limits,
     shard: Option<Shard>,
+) -> Result<PreparedSweep, InputError> {
+    prepare_cancellable(bytes, limits, shard, &AtomicBool::new(false))
+}
+
+/// [`prepare`], stopping between cases once `cancel` is set (the client went away).
+pub fn prepare_cancellable(
+    bytes: &[u8],
+    limits: &Limits,
+    shard: Option<Shard>,
+    cancel: &AtomicBool,
 ) -> Result<PreparedSweep, InputError> {
     let req: SweepRequest = crate::model::request::parse_json(bytes)?;
     let shard = shard.or(req.shard);
@@ -287,24 +311,83 @@ pub fn prepare(
     if !bad.is_empty() {
         return Err(InputError::Invalid(bad));
     }
-    let mut cases = Vec::new();
-    for index in 0..total {
-        if let Some(s) = shard {
-            if index % s.count != s.index {
-                continue;
-            }
+    let indices: Vec<usize> = (0..total)
+        .filter(|index| shard.is_none_or(|s| index % s.count == s.index))
+        .collect();
+    let mut sweep = PreparedSweep {
+        header: SweepHeader {
+            total_cases: total,
+            cases: indices.len(),
+            shard,
+            pointers,
+        },
+        base,
+        lists,
+        indices: Vec::new(),
+        limits: limits.clone(),
+        cost: 0.0,
+    };
+    let mut cost = 0.0;
+    for &index in &indices {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(InputError::Invalid(vec![Violation::new(
+                "",
+                "the client went away during validation",
+            )]));
         }
+        let (_, request) = sweep.case(index)?;
+        request
+            .check_settings(limits)
+            .map_err(|e| sweep.describe(index, e))?;
+        let n = crate::budget::dofs(&request);
+        if n > limits.max_dofs {
+            return Err(sweep.describe(
+                index,
+                InputError::Limit(vec![Violation::new(
+                    "/model",
+                    format!("{n} DOFs exceed the limit max_dofs = {}", limits.max_dofs),
+                )]),
+            ));
+        }
+        cost += crate::budget::run_cost(n, request.sampling.count());
+        if cost > limits.max_sweep_cost {
+            return Err(InputError::Limit(vec![Violation::new(
+                "/vary",
+                format!(
+                    "the cases up to case {index} already cost {cost:.3e} (Σ n³ + samples·n² \
+                     over the cases, n the DOFs), more than the limit max_sweep_cost = {:e}",
+                    limits.max_sweep_cost
+                ),
+            )]));
+        }
+        if crate::budget::assembly_bytes(n) <= VALIDATE_ASSEMBLY_BYTES {
+            pipeline::prepare(request, limits).map_err(|e| sweep.describe(index, e))?;
+        }
+    }
+    sweep.indices = indices;
+    sweep.cost = cost;
+    Ok(sweep)
+}
+
+impl PreparedSweep {
+    /// The indices of the cases of this shard, in order.
+    pub fn indices(&self) -> &[usize] {
+        &self.indices
+    }
+
+    /// The values of case `index` and its run request.
+    fn case(&self, index: usize) -> Result<(BTreeMap<String, Value>, RunRequest), InputError> {
         // Row-major: the last pointer varies fastest.
         let mut rest = index;
-        let mut choice = vec![0; lists.len()];
-        for (j, l) in lists.iter().enumerate().rev() {
+        let mut choice = vec![0; self.lists.len()];
+        for (j, l) in self.lists.iter().enumerate().rev() {
             choice[j] = rest % l.len();
             rest /= l.len();
         }
-        let mut doc = base.clone();
+        let mut doc = self.base.clone();
         let mut values = BTreeMap::new();
-        for (j, ptr) in pointers.iter().enumerate() {
-            let v = lists[j][choice[j]].clone();
+        for (j, ptr) in self.header.pointers.iter().enumerate() {
+            let v = self.lists[j][choice[j]].clone();
             if let Err(e) = set_pointer(&mut doc, ptr, v.clone()) {
                 return Err(InputError::Invalid(vec![Violation::new(
                     format!("/vary/{}", pointer_token(ptr)),
@@ -313,33 +396,61 @@ pub fn prepare(
             }
             values.insert(ptr.clone(), v);
         }
-        let describe = |violations: Vec<Violation>| {
-            InputError::Invalid(
-                violations
-                    .into_iter()
-                    .map(|v| {
-                        Violation::new(
-                            format!("/base{}", v.pointer),
-                            format!("case {index} ({}): {}", show(&values), v.detail),
-                        )
-                    })
-                    .collect(),
-            )
+        // The quick way; the slow one (from bytes, with pointers) only to explain a refusal.
+        let request = match serde_json::from_value::<RunRequest>(doc.clone()) {
+            Ok(r) => r,
+            Err(_) => {
+                let bytes = serde_json::to_vec(&doc).unwrap_or_default();
+                let err = match RunRequest::parse(&bytes) {
+                    Ok(r) => return Ok((values, r)),
+                    Err(e) => e,
+                };
+                return Err(describe(index, &values, err));
+            }
         };
-        let bytes = serde_json::to_vec(&doc).unwrap_or_default();
-        let prepared =
-            pipeline::prepare_bytes(&bytes, limits).map_err(|e| describe(e.violations()))?;
-        cases.push((index, values, prepared));
+        Ok((values, request))
     }
-    Ok(PreparedSweep {
-        header: SweepHeader {
-            total_cases: total,
-            cases: cases.len(),
-            shard,
-            pointers,
-        },
-        cases,
-    })
+
+    fn describe(&self, index: usize, err: InputError) -> InputError {
+        let values = self.case_values(index);
+        describe(index, &values, err)
+    }
+
+    fn case_values(&self, index: usize) -> BTreeMap<String, Value> {
+        let mut rest = index;
+        let mut values = BTreeMap::new();
+        for (j, l) in self.lists.iter().enumerate().rev() {
+            values.insert(self.header.pointers[j].clone(), l[rest % l.len()].clone());
+            rest /= l.len();
+        }
+        values
+    }
+
+    /// Case `index` validated and assembled, with the value of each pointer.
+    pub fn prepare_case(
+        &self,
+        index: usize,
+    ) -> Result<(BTreeMap<String, Value>, Prepared), InputError> {
+        let (values, request) = self.case(index)?;
+        let prepared =
+            pipeline::prepare(request, &self.limits).map_err(|e| describe(index, &values, e))?;
+        Ok((values, prepared))
+    }
+}
+
+/// A refusal of one case, its pointers under `/base`, its detail naming the case.
+fn describe(index: usize, values: &BTreeMap<String, Value>, err: InputError) -> InputError {
+    InputError::Invalid(
+        err.violations()
+            .into_iter()
+            .map(|v| {
+                Violation::new(
+                    format!("/base{}", v.pointer),
+                    format!("case {index} ({}): {}", show(values), v.detail),
+                )
+            })
+            .collect(),
+    )
 }
 
 fn show(values: &BTreeMap<String, Value>) -> String {
@@ -402,21 +513,31 @@ impl PreparedSweep {
         let mut acc = SweepSummary::default();
         let mut cancelled = false;
         std::thread::scope(|scope| {
-            for _ in 0..workers.max(1).min(self.cases.len().max(1)) {
+            for _ in 0..workers.max(1).min(self.indices.len().max(1)) {
                 let tx = tx.clone();
                 let next = &next;
                 scope.spawn(move || loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some((index, values, prepared)) = self.cases.get(i) else {
+                    let Some(&index) = self.indices.get(i) else {
                         break;
                     };
                     if control.cancel.load(Ordering::Relaxed) {
                         break;
                     }
-                    if tx
-                        .send(run_case(*index, values, prepared, control))
-                        .is_err()
-                    {
+                    // Prepared here, dropped when the case is done: one case per worker.
+                    let event = match self.prepare_case(index) {
+                        Ok((values, prepared)) => run_case(index, &values, &prepared, control),
+                        Err(e) => SweepEvent::Error(CaseError {
+                            index,
+                            detail: e
+                                .violations()
+                                .into_iter()
+                                .map(|v| format!("{}: {}", v.pointer, v.detail))
+                                .collect::<Vec<_>>()
+                                .join("; "),
+                        }),
+                    };
+                    if tx.send(event).is_err() {
                         break;
                     }
                 });

@@ -253,7 +253,10 @@ fn committed_api_documents_are_current() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let update = std::env::var_os("UPDATE_API").is_some();
     for (path, value) in [
-        ("api/openapi.json", openapi::document(&Limits::default())),
+        (
+            "api/openapi.json",
+            openapi::document(&Config::default().published()),
+        ),
         ("api/request.schema.json", openapi::request_schema()),
     ] {
         let text = serde_json::to_string_pretty(&value).unwrap() + "\n";
@@ -677,41 +680,39 @@ async fn a_busy_server_refuses_with_503_and_retry_after() {
 }
 
 #[tokio::test]
-async fn a_client_that_stops_reading_loses_its_run_at_the_wall_time_limit() {
+async fn a_client_that_stops_reading_loses_its_run_at_the_stall_timeout() {
     let s = start(Config {
         max_concurrent_runs: 1,
-        limits: Limits {
-            max_wall_time_s: 0.5,
-            ..Limits::default()
-        },
+        stall_timeout: Duration::from_millis(500),
         ..Config::default()
     })
     .await;
     let mut r = s.post("/v1/runs", &long_run(), None).await;
     assert!(r.chunk().await.unwrap().is_some());
     // Not reading: the socket buffers and the channel fill, the computation waits, and
-    // past the deadline (plus one second of grace) it gives its permit back.
+    // after the stall timeout it stops and gives its permit back (wall time is 120 s).
     eventually("the permit came back", Duration::from_secs(10), || {
         s.handle.runs_in_flight() == 0
     })
     .await;
-    let mut tail = Vec::new();
-    while let Some(c) = r.chunk().await.unwrap() {
-        tail.extend_from_slice(&c);
-        if tail.len() > 1 << 16 {
-            tail.drain(..tail.len() - 4096);
-        }
-    }
-    let text = String::from_utf8_lossy(&tail);
-    let last: Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
-    assert_eq!(last["event"], "error", "{last}");
-    assert_eq!(last["kind"], "wall-time");
+    // Counted where it was seen first: the run's stream, or the connection's writes.
+    let stalled = s.metric("excavator_dyn_runs_stalled_total").await
+        + s.metric("excavator_dyn_connections_closed_total{reason=\"write-stall\"}")
+            .await;
+    assert!(stalled >= 1.0, "{stalled}");
+    assert_eq!(
+        s.post("/v1/runs", &small(), None).await.status(),
+        StatusCode::OK
+    );
+    // The stalled response was cut off: what is left of it ends, one way or another.
+    while let Ok(Some(_)) = r.chunk().await {}
 }
 
 #[tokio::test]
 async fn shutdown_ends_open_streams_after_the_drain_timeout() {
     let s = start(Config {
         drain_timeout: Duration::from_millis(300),
+        drain_grace: Duration::ZERO,
         ..Config::default()
     })
     .await;
@@ -750,6 +751,7 @@ async fn shutdown_ends_open_streams_after_the_drain_timeout() {
 async fn shutdown_lets_short_runs_finish() {
     let s = start(Config {
         drain_timeout: Duration::from_secs(20),
+        drain_grace: Duration::ZERO,
         ..Config::default()
     })
     .await;

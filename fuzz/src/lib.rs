@@ -175,7 +175,7 @@ pub fn check_round_trip(p: &Prepared, limits: &Limits) {
 /// A prepared sweep: the cases of its shard, in order, each a valid run.
 pub fn check_sweep(s: &PreparedSweep, limits: &Limits) {
     let h = &s.header;
-    assert_eq!(h.cases, s.cases.len());
+    assert_eq!(h.cases, s.indices().len());
     assert!(h.total_cases >= 1 && h.total_cases <= limits.max_sweep_cases);
     match h.shard {
         None => assert_eq!(h.cases, h.total_cases),
@@ -188,9 +188,10 @@ pub fn check_sweep(s: &PreparedSweep, limits: &Limits) {
         }
     }
     let mut last = None;
-    for (index, values, prepared) in &s.cases {
-        assert!(*index < h.total_cases);
-        assert!(last.is_none_or(|l| l < *index), "cases out of order");
+    for index in s.indices().iter().copied() {
+        let (values, prepared) = s.prepare_case(index).expect("a validated case prepares");
+        assert!(index < h.total_cases);
+        assert!(last.is_none_or(|l| l < index), "cases out of order");
         last = Some(*index);
         if let Some(sh) = h.shard {
             assert_eq!(
@@ -202,7 +203,7 @@ pub fn check_sweep(s: &PreparedSweep, limits: &Limits) {
         let keys: Vec<&String> = values.keys().collect();
         let pointers: Vec<&String> = h.pointers.iter().collect();
         assert_eq!(keys, pointers, "case {index} does not set every pointer");
-        check_prepared(prepared, limits);
+        check_prepared(&prepared, limits);
     }
 }
 

@@ -10,6 +10,7 @@ pub mod matrices;
 pub mod nonlinear;
 pub mod oil;
 pub mod request;
+pub mod strict;
 
 pub use excavator::ExcavatorModel;
 pub use matrices::MatricesModel;

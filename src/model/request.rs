@@ -215,6 +215,9 @@ pub struct Limits {
     pub max_wall_time_s: f64,
     /// Most cases in a sweep.
     pub max_sweep_cases: usize,
+    /// Largest total cost of a sweep: Σ over its cases of n³ + samples·n² (n the case's
+    /// degrees of freedom: the work of its eigensolution and of its sampling).
+    pub max_sweep_cost: f64,
 }
 
 impl Default for Limits {
@@ -228,6 +231,7 @@ impl Default for Limits {
             max_steps: 1_000_000,
             max_wall_time_s: 120.0,
             max_sweep_cases: 1_000,
+            max_sweep_cost: 2e11,
         }
     }
 }
@@ -286,7 +290,11 @@ pub fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
 }
 
 /// Parse a value of any request type from bytes, with pointers on shape errors.
-pub fn parse_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, InputError> {
+/// What serde lets through and the schema does not (duplicate keys, an array for an
+/// object) is refused too, see [`super::strict`].
+pub fn parse_json<T: serde::de::DeserializeOwned + JsonSchema + 'static>(
+    bytes: &[u8],
+) -> Result<T, InputError> {
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let shape = shape_error(e);
@@ -310,6 +318,10 @@ pub fn parse_json<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, Inp
         column: e.column(),
         message: strip_position(&e.to_string()),
     })?;
+    let strict = super::strict::violations::<T>(bytes);
+    if !strict.is_empty() {
+        return Err(InputError::Schema(strict));
+    }
     Ok(value)
 }
 

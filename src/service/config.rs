@@ -2,6 +2,8 @@
 //! into a checked [`Config`] (the value the server runs with, also built directly by tests).
 
 use crate::model::Limits;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
 /// Log output of `serve`.
@@ -65,6 +67,89 @@ pub struct ServeArgs {
     /// an `error` event of kind `shutdown` [s].
     #[arg(long, env = "EXCAVATOR_DYN_DRAIN_TIMEOUT_S", default_value_t = 10.0)]
     pub drain_timeout_s: f64,
+    /// On SIGTERM/SIGINT, how long `/readyz` reports 503 while everything else is still
+    /// served and new connections accepted (so that a load balancer stops sending), before
+    /// the drain begins [s].
+    #[arg(long, env = "EXCAVATOR_DYN_DRAIN_GRACE_S", default_value_t = 5.0)]
+    pub drain_grace_s: f64,
+    /// Connections open at once; beyond, the longest-idle connection (no request in
+    /// flight) is closed to make room, or, when every one is busy, the new one gets 503.
+    #[arg(long, env = "EXCAVATOR_DYN_MAX_CONNECTIONS", default_value_t = 1024)]
+    pub max_connections: usize,
+    /// From when a connection is ready for a request (new, or kept alive after a response)
+    /// to the end of its headers [s].
+    #[arg(
+        long,
+        env = "EXCAVATOR_DYN_HEADER_READ_TIMEOUT_S",
+        default_value_t = 10.0
+    )]
+    pub header_read_timeout_s: f64,
+    /// Longest time to receive a whole request body [s]; slower gets 408.
+    #[arg(
+        long,
+        env = "EXCAVATOR_DYN_BODY_READ_TIMEOUT_S",
+        default_value_t = 15.0
+    )]
+    pub body_read_timeout_s: f64,
+    /// A connection with no request in flight that receives nothing for this long is
+    /// closed [s].
+    #[arg(
+        long,
+        env = "EXCAVATOR_DYN_KEEP_ALIVE_TIMEOUT_S",
+        default_value_t = 5.0
+    )]
+    pub keep_alive_timeout_s: f64,
+    /// A client that takes nothing of its response for this long is cut off, and its run
+    /// stopped (its permit freed) [s].
+    #[arg(long, env = "EXCAVATOR_DYN_STALL_TIMEOUT_S", default_value_t = 5.0)]
+    pub stall_timeout_s: f64,
+    /// Memory that request preparation (parsing, validation, assembly) may hold at once,
+    /// over all requests [bytes]; a request whose estimate does not fit now gets 503, one
+    /// that could never fit 422.
+    #[arg(long, env = "EXCAVATOR_DYN_PREPARATION_BUDGET_BYTES", default_value_t = DEFAULT_PREPARATION_BUDGET)]
+    pub preparation_budget_bytes: usize,
+    /// Largest total cost of a sweep: Σ over its cases of n³ + samples·n², n the DOFs.
+    #[arg(long, env = "EXCAVATOR_DYN_MAX_SWEEP_COST", default_value_t = Limits::default().max_sweep_cost)]
+    pub max_sweep_cost: f64,
+}
+
+/// Default of `preparation_budget_bytes`: 192 MiB, half the deployment's memory limit.
+pub const DEFAULT_PREPARATION_BUDGET: usize = 192 << 20;
+
+/// The limits of the transport, published with the run limits at `/v1/limits` and in the
+/// OpenAPI document.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ServiceLimits {
+    /// Computations at once (runs, modes, sweep cases, measurements); beyond: 503.
+    pub max_concurrent_runs: usize,
+    /// Connections open at once; beyond, the longest-idle one is closed, or 503 when
+    /// every one has a request in flight.
+    pub max_connections: usize,
+    /// From when a connection is ready for a request to the end of its headers [s].
+    pub header_read_timeout_s: f64,
+    /// Longest time to receive a request body [s] (408).
+    pub body_read_timeout_s: f64,
+    /// A connection with no request in flight is closed after this long without data [s].
+    pub keep_alive_timeout_s: f64,
+    /// A response the client takes nothing of for this long is cut off and its run
+    /// stopped [s].
+    pub stall_timeout_s: f64,
+    /// Memory request preparation may hold at once [bytes] (503 when busy, 422 when a
+    /// request could never fit).
+    pub preparation_budget_bytes: usize,
+    /// After SIGTERM: `/readyz` fails, everything else is still served, for this long [s].
+    pub drain_grace_s: f64,
+    /// Then: runs in flight may go on this long before their streams end with `shutdown` [s].
+    pub drain_timeout_s: f64,
+}
+
+/// What `GET /v1/limits` returns: the run limits and the transport's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PublishedLimits {
+    #[serde(flatten)]
+    pub run: Limits,
+    #[serde(flatten)]
+    pub service: ServiceLimits,
 }
 
 /// What the server runs with.
@@ -80,6 +165,33 @@ pub struct Config {
     pub drain_timeout: Duration,
     /// Events buffered between a computation and its response body.
     pub channel_capacity: usize,
+    pub drain_grace: Duration,
+    pub max_connections: usize,
+    pub header_read_timeout: Duration,
+    pub body_read_timeout: Duration,
+    pub keep_alive_timeout: Duration,
+    pub stall_timeout: Duration,
+    pub preparation_budget_bytes: usize,
+}
+
+impl Config {
+    /// The limits as published.
+    pub fn published(&self) -> PublishedLimits {
+        PublishedLimits {
+            run: self.limits.clone(),
+            service: ServiceLimits {
+                max_concurrent_runs: self.max_concurrent_runs,
+                max_connections: self.max_connections,
+                header_read_timeout_s: self.header_read_timeout.as_secs_f64(),
+                body_read_timeout_s: self.body_read_timeout.as_secs_f64(),
+                keep_alive_timeout_s: self.keep_alive_timeout.as_secs_f64(),
+                stall_timeout_s: self.stall_timeout.as_secs_f64(),
+                preparation_budget_bytes: self.preparation_budget_bytes,
+                drain_grace_s: self.drain_grace.as_secs_f64(),
+                drain_timeout_s: self.drain_timeout.as_secs_f64(),
+            },
+        }
+    }
 }
 
 /// The default concurrency: one run per CPU.
@@ -97,6 +209,13 @@ impl Default for Config {
             cors_origins: Vec::new(),
             drain_timeout: Duration::from_secs(10),
             channel_capacity: 64,
+            drain_grace: Duration::from_secs(5),
+            max_connections: 1024,
+            header_read_timeout: Duration::from_secs(10),
+            body_read_timeout: Duration::from_secs(15),
+            keep_alive_timeout: Duration::from_secs(5),
+            stall_timeout: Duration::from_secs(5),
+            preparation_budget_bytes: DEFAULT_PREPARATION_BUDGET,
         }
     }
 }
@@ -122,10 +241,26 @@ impl TryFrom<ServeArgs> for Config {
         if max_concurrent_runs == 0 {
             return Err("--max-concurrent-runs must be at least 1".into());
         }
-        if !(a.drain_timeout_s.is_finite() && (0.0..=MAX_SECONDS).contains(&a.drain_timeout_s)) {
+        for (name, v) in [
+            ("drain-timeout-s", a.drain_timeout_s),
+            ("drain-grace-s", a.drain_grace_s),
+        ] {
+            if !(v.is_finite() && (0.0..=MAX_SECONDS).contains(&v)) {
+                return Err(format!(
+                    "--{name} must lie in [0, {MAX_SECONDS}] s, got {v}"
+                ));
+            }
+        }
+        if a.max_connections == 0 {
+            return Err("--max-connections must be at least 1".into());
+        }
+        if a.preparation_budget_bytes < 1 << 20 {
+            return Err("--preparation-budget-bytes must be at least 1 MiB".into());
+        }
+        if !(a.max_sweep_cost.is_finite() && a.max_sweep_cost > 0.0) {
             return Err(format!(
-                "--drain-timeout-s must lie in [0, {MAX_SECONDS}] s, got {}",
-                a.drain_timeout_s
+                "--max-sweep-cost must be a positive number, got {}",
+                a.max_sweep_cost
             ));
         }
         let limits = Limits {
@@ -135,6 +270,7 @@ impl TryFrom<ServeArgs> for Config {
             max_steps: a.max_steps,
             max_wall_time_s: seconds("max-wall-time-s", a.max_wall_time_s)?,
             max_t_end_s: seconds("max-t-end-s", a.max_t_end_s)?,
+            max_sweep_cost: a.max_sweep_cost,
             ..Limits::default()
         };
         let keep = |v: Vec<String>| -> Vec<String> {
@@ -150,6 +286,22 @@ impl TryFrom<ServeArgs> for Config {
             api_keys: keep(a.api_keys),
             cors_origins: keep(a.cors_origins),
             drain_timeout: Duration::from_secs_f64(a.drain_timeout_s),
+            drain_grace: Duration::from_secs_f64(a.drain_grace_s),
+            max_connections: a.max_connections,
+            header_read_timeout: Duration::from_secs_f64(seconds(
+                "header-read-timeout-s",
+                a.header_read_timeout_s,
+            )?),
+            body_read_timeout: Duration::from_secs_f64(seconds(
+                "body-read-timeout-s",
+                a.body_read_timeout_s,
+            )?),
+            keep_alive_timeout: Duration::from_secs_f64(seconds(
+                "keep-alive-timeout-s",
+                a.keep_alive_timeout_s,
+            )?),
+            stall_timeout: Duration::from_secs_f64(seconds("stall-timeout-s", a.stall_timeout_s)?),
+            preparation_budget_bytes: a.preparation_budget_bytes,
             ..Config::default()
         })
     }
@@ -185,12 +337,20 @@ mod tests {
             "3",
             "--drain-timeout-s",
             "0.5",
+            "--stall-timeout-s",
+            "2",
+            "--max-connections",
+            "7",
         ])
         .unwrap();
         assert_eq!(c.api_keys, ["a", "b", "c"]);
         assert_eq!(c.limits.max_samples, 10);
         assert_eq!(c.max_concurrent_runs, 3);
         assert_eq!(c.drain_timeout, Duration::from_millis(500));
+        assert_eq!(c.stall_timeout, Duration::from_secs(2));
+        assert_eq!(c.published().service.max_connections, 7);
+        assert!(config(&["--max-connections", "0"]).is_err());
+        assert!(config(&["--header-read-timeout-s", "0"]).is_err());
         assert!(config(&["--max-concurrent-runs", "0"]).is_err());
         assert!(config(&["--max-wall-time-s", "-1"]).is_err());
         assert!(config(&["--drain-timeout-s", "NaN"]).is_err());

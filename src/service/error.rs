@@ -22,6 +22,12 @@ pub enum ApiError {
     PayloadTooLarge { limit: usize },
     /// `Content-Type` is not `application/json`: 415.
     UnsupportedMediaType { got: Option<String> },
+    /// A `charset` other than UTF-8: 415.
+    UnsupportedCharset { got: String },
+    /// A `Content-Encoding` other than `identity`: 415.
+    UnsupportedEncoding { got: String },
+    /// The body did not arrive within `body_read_timeout_s`: 408.
+    BodyTimeout { limit_s: f64 },
     /// No offered media type satisfies `Accept`: 406.
     NotAcceptable { offered: Vec<&'static str> },
     /// A path parameter that cannot be decoded: 400.
@@ -36,6 +42,9 @@ pub enum ApiError {
     AtCapacity { max_concurrent_runs: usize },
     /// The server is draining: 503.
     ShuttingDown,
+    /// The preparation memory budget is taken by other requests now: 503 with
+    /// `Retry-After: 1`.
+    PreparationBusy,
     /// The computation failed inside before anything was sent (a bug, logged with
     /// details): 503 rather than 500 so that clients see a refusal, never a crash.
     Internal(String),
@@ -69,6 +78,29 @@ impl ApiError {
                 format!(
                     "the body must be sent as application/json, got {}",
                     got.as_deref().unwrap_or("no Content-Type")
+                ),
+            ),
+            ApiError::UnsupportedCharset { got } => Problem::new(
+                415,
+                "unsupported-media-type",
+                "Unsupported charset",
+                format!("the body must be UTF-8 JSON (charset=utf-8 or none), got charset={got:?}"),
+            ),
+            ApiError::UnsupportedEncoding { got } => Problem::new(
+                415,
+                "unsupported-media-type",
+                "Unsupported Content-Encoding",
+                format!(
+                    "the body must be sent without a content coding (identity), got \
+                     Content-Encoding: {got:?}"
+                ),
+            ),
+            ApiError::BodyTimeout { limit_s } => Problem::new(
+                408,
+                "timeout",
+                "The request body arrived too slowly",
+                format!(
+                    "the body was not received within the limit body_read_timeout_s = {limit_s} s"
                 ),
             ),
             ApiError::NotAcceptable { offered } => Problem::new(
@@ -105,6 +137,13 @@ impl ApiError {
                 format!(
                     "{max_concurrent_runs} runs are in progress (max_concurrent_runs); retry later"
                 ),
+            ),
+            ApiError::PreparationBusy => Problem::new(
+                503,
+                "capacity",
+                "The preparation budget is taken",
+                "other requests are being prepared and hold the memory this one needs \
+                 (preparation_budget_bytes); retry later",
             ),
             ApiError::ShuttingDown => Problem::new(
                 503,
@@ -158,7 +197,7 @@ impl IntoResponse for ApiError {
             .into_response();
         let headers = response.headers_mut();
         match self {
-            ApiError::AtCapacity { .. } => {
+            ApiError::AtCapacity { .. } | ApiError::PreparationBusy => {
                 headers.insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
             }
             ApiError::Unauthorized => {

@@ -3,9 +3,10 @@
 
 use super::error::{body_rejection, ApiError};
 use super::media::{self, MODES_FORMATS, RUN_FORMATS};
-use super::streaming::{self, blocking, Job};
+use super::streaming::{self, blocking, Budget, Job};
 use super::AppState;
-use crate::model::{Limits, RunRequest};
+use super::PublishedLimits;
+use crate::model::RunRequest;
 use crate::pipeline::{self, Prepared};
 use axum::extract::rejection::PathRejection;
 use axum::extract::{FromRequest, Path, Request, State};
@@ -27,26 +28,48 @@ impl FromRequest<Arc<AppState>> for JsonBody {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &Arc<AppState>) -> Result<Self, ApiError> {
-        let content_type = req.headers().get(header::CONTENT_TYPE);
-        if !media::is_json(content_type) {
-            return Err(ApiError::UnsupportedMediaType {
-                got: content_type.and_then(|h| h.to_str().ok()).map(String::from),
-            });
-        }
+        let headers = req.headers();
+        media::check_json_body(
+            headers.get(header::CONTENT_TYPE),
+            headers.get(header::CONTENT_ENCODING),
+        )?;
         let limit = state.config.limits.max_body_bytes;
-        Bytes::from_request(req, state)
-            .await
-            .map(JsonBody)
-            .map_err(|e| body_rejection(e, limit))
+        // A declared size over the limit is refused before any byte is read (no
+        // `100 Continue`, no wait for a body that may never come).
+        let declared = headers
+            .get(header::CONTENT_LENGTH)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.trim().parse::<u64>().ok());
+        if declared.is_some_and(|n| n > limit as u64) {
+            return Err(ApiError::PayloadTooLarge { limit });
+        }
+        let timeout = state.config.body_read_timeout;
+        match tokio::time::timeout(timeout, Bytes::from_request(req, state)).await {
+            Ok(read) => read.map(JsonBody).map_err(|e| body_rejection(e, limit)),
+            Err(_) => Err(ApiError::BodyTimeout {
+                limit_s: timeout.as_secs_f64(),
+            }),
+        }
     }
 }
 
-/// Parse, validate and assemble on the blocking pool, before any response starts.
+/// Parse, validate and assemble on the blocking pool, before any response starts, within
+/// the preparation memory budget.
 async fn prepare(state: &AppState, body: Bytes) -> Result<Prepared, ApiError> {
     let limits = state.config.limits.clone();
-    blocking(move || pipeline::prepare_bytes(&body, &limits))
-        .await?
-        .map_err(ApiError::from)
+    let budget = Budget::new(state);
+    blocking(move || {
+        let _parsing = budget.reserve(crate::budget::parse_bytes(body.len()))?;
+        let request = RunRequest::parse(&body)?;
+        let n = crate::budget::dofs(&request);
+        let _assembly = if n <= limits.max_dofs {
+            Some(budget.reserve(crate::budget::assembly_bytes(n))?)
+        } else {
+            None // refused by validation before anything of size n is built
+        };
+        pipeline::prepare(request, &limits).map_err(ApiError::from)
+    })
+    .await?
 }
 
 /// `POST /v1/runs`: the event stream of a run.
@@ -127,9 +150,9 @@ pub async fn example(
         })
 }
 
-/// `GET /v1/limits`.
-pub async fn limits(State(state): Shared) -> Json<Limits> {
-    Json(state.config.limits.clone())
+/// `GET /v1/limits`: the run limits and the transport's.
+pub async fn limits(State(state): Shared) -> Json<PublishedLimits> {
+    Json(state.config.published())
 }
 
 /// Body of `/healthz` and `/readyz`.
@@ -148,7 +171,7 @@ pub async fn healthz() -> Json<Health> {
 
 /// `GET /readyz`: 503 once a shutdown has begun.
 pub async fn readyz(State(state): Shared) -> Result<Json<Health>, ApiError> {
-    if state.shutdown.is_draining() {
+    if state.shutdown.is_unready() {
         return Err(ApiError::ShuttingDown);
     }
     Ok(Json(Health {

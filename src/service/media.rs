@@ -116,6 +116,43 @@ pub fn is_json(content_type: Option<&HeaderValue>) -> bool {
         .is_some_and(|essence| essence.trim().eq_ignore_ascii_case("application/json"))
 }
 
+/// A JSON body as this service reads it: `application/json`, in UTF-8 (a `charset`
+/// parameter other than UTF-8 is refused rather than misread), not content-coded (no
+/// `Content-Encoding` but `identity`). Every refusal is 415.
+pub fn check_json_body(
+    content_type: Option<&HeaderValue>,
+    content_encoding: Option<&HeaderValue>,
+) -> Result<(), ApiError> {
+    let got = || content_type.and_then(|h| h.to_str().ok()).map(String::from);
+    if !is_json(content_type) {
+        return Err(ApiError::UnsupportedMediaType { got: got() });
+    }
+    let text = content_type.and_then(|h| h.to_str().ok()).unwrap_or("");
+    for param in text.split(';').skip(1) {
+        let Some((k, v)) = param.split_once('=') else {
+            continue;
+        };
+        if k.trim().eq_ignore_ascii_case("charset") {
+            let v = v.trim().trim_matches('"');
+            if !(v.eq_ignore_ascii_case("utf-8") || v.eq_ignore_ascii_case("utf8")) {
+                return Err(ApiError::UnsupportedCharset { got: v.to_string() });
+            }
+        }
+    }
+    if let Some(enc) = content_encoding {
+        let text = enc.to_str().unwrap_or("?");
+        let identity = text
+            .split(',')
+            .all(|c| c.trim().is_empty() || c.trim().eq_ignore_ascii_case("identity"));
+        if !identity {
+            return Err(ApiError::UnsupportedEncoding {
+                got: text.to_string(),
+            });
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,5 +187,22 @@ mod tests {
         ))));
         assert!(!is_json(Some(&HeaderValue::from_static("text/plain"))));
         assert!(!is_json(None));
+    }
+
+    #[test]
+    fn charsets_other_than_utf8_and_content_codings_are_refused() {
+        let h = HeaderValue::from_static;
+        assert!(check_json_body(Some(&h("application/json; charset=UTF-8")), None).is_ok());
+        assert!(check_json_body(Some(&h("application/json")), Some(&h("identity"))).is_ok());
+        assert!(matches!(
+            check_json_body(Some(&h("application/json; charset=utf-16")), None),
+            Err(ApiError::UnsupportedCharset { .. })
+        ));
+        for enc in ["gzip", "br", "identity, gzip"] {
+            assert!(matches!(
+                check_json_body(Some(&h("application/json")), Some(&h(enc))),
+                Err(ApiError::UnsupportedEncoding { .. })
+            ));
+        }
     }
 }

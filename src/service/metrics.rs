@@ -43,6 +43,8 @@ pub struct Metrics {
     runs_in_flight: AtomicI64,
     runs_ended: Mutex<BTreeMap<RunEnd, u64>>,
     runs_rejected_capacity: AtomicU64,
+    runs_stalled: AtomicU64,
+    connections_closed: Mutex<BTreeMap<&'static str, u64>>,
     samples_streamed: AtomicU64,
     duration_buckets: [AtomicU64; DURATION_BUCKETS_S.len()],
     duration_count: AtomicU64,
@@ -61,6 +63,17 @@ impl Metrics {
 
     pub fn rejected_for_capacity(&self) {
         self.runs_rejected_capacity.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// A run stopped because its client read nothing for the stall timeout.
+    pub fn run_stalled(&self) {
+        self.runs_stalled.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// A connection closed by the server, by reason (`header-timeout`, `idle`,
+    /// `write-stall`, `evicted`, `refused`).
+    pub fn connection_closed(&self, reason: &'static str) {
+        bump(&self.connections_closed, reason);
     }
 
     pub fn samples_streamed(&self, count: usize) {
@@ -139,6 +152,30 @@ impl Metrics {
         );
         let rejected = self.runs_rejected_capacity.load(Ordering::Relaxed);
         let _ = writeln!(out, "{n} {rejected}");
+        let n = family(
+            &mut out,
+            "excavator_dyn_runs_stalled_total",
+            "counter",
+            "Runs stopped because the client read nothing of its stream for stall_timeout_s.",
+        );
+        let _ = writeln!(out, "{n} {}", self.runs_stalled.load(Ordering::Relaxed));
+        let n = family(
+            &mut out,
+            "excavator_dyn_connections_closed_total",
+            "counter",
+            "Connections the server closed or refused, by reason.",
+        );
+        let closed = lock(&self.connections_closed).clone();
+        for reason in [
+            "header-timeout",
+            "idle",
+            "write-stall",
+            "evicted",
+            "refused",
+        ] {
+            let v = closed.get(reason).copied().unwrap_or(0);
+            let _ = writeln!(out, "{n}{{reason=\"{reason}\"}} {v}");
+        }
         let n = family(
             &mut out,
             "excavator_dyn_samples_streamed_total",

@@ -25,51 +25,65 @@ mod media;
 mod metrics;
 pub mod openapi;
 mod routes;
+mod server;
 mod streaming;
 mod studies;
 
-pub use config::{Config, LogFormat, ServeArgs};
+pub use config::{Config, LogFormat, PublishedLimits, ServeArgs, ServiceLimits};
 pub use handlers::{ExampleLink, Health};
 
 use bytes::Bytes;
 use metrics::Metrics;
-use std::future::IntoFuture;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{watch, Semaphore};
 
-/// After the drain timeout, how long open connections get to take their final events.
+/// After the drain timeout, how long open connections get to take their final events,
+/// beyond the stall timeout (a client that takes nothing for that long is cut off anyway).
 const ABORT_GRACE: Duration = Duration::from_secs(2);
+
+/// Units of the preparation budget semaphore [bytes].
+const BUDGET_UNIT: usize = 1 << 10;
 
 /// What every handler shares.
 pub struct AppState {
     pub config: Config,
     permits: Arc<Semaphore>,
+    /// The preparation memory budget, in [`BUDGET_UNIT`]s.
+    preparation: Arc<Semaphore>,
     metrics: Arc<Metrics>,
     shutdown: Shutdown,
+    connections: server::Connections,
     /// The OpenAPI document with the configured limits, rendered once.
     openapi: Bytes,
 }
 
 impl AppState {
     fn new(config: Config) -> AppState {
-        let openapi = serde_json::to_vec_pretty(&openapi::document(&config.limits))
+        let openapi = serde_json::to_vec_pretty(&openapi::document(&config.published()))
             .unwrap_or_default()
             .into();
         AppState {
             permits: Arc::new(Semaphore::new(config.max_concurrent_runs)),
+            preparation: Arc::new(Semaphore::new(
+                (config.preparation_budget_bytes / BUDGET_UNIT).clamp(1, Semaphore::MAX_PERMITS),
+            )),
             metrics: Arc::new(Metrics::default()),
             shutdown: Shutdown::default(),
+            connections: server::Connections::default(),
             openapi,
             config,
         }
     }
 }
 
-/// The two phases of a graceful shutdown: draining (readyz 503, no new connections, runs
-/// go on) and, after the drain timeout, aborted (open streams end with `shutdown`).
+/// The phases of a graceful shutdown: unready (`/readyz` 503, everything else served, new
+/// connections accepted, for the drain grace), draining (no new connections, no new runs,
+/// runs in flight go on) and, after the drain timeout, aborted (open streams end with
+/// `shutdown`).
 struct Shutdown {
+    unready: watch::Sender<bool>,
     draining: watch::Sender<bool>,
     aborted: watch::Sender<bool>,
 }
@@ -77,6 +91,7 @@ struct Shutdown {
 impl Default for Shutdown {
     fn default() -> Self {
         Shutdown {
+            unready: watch::Sender::new(false),
             draining: watch::Sender::new(false),
             aborted: watch::Sender::new(false),
         }
@@ -85,6 +100,18 @@ impl Default for Shutdown {
 
 impl Shutdown {
     fn begin(&self) {
+        self.unready.send_replace(true);
+    }
+
+    fn is_unready(&self) -> bool {
+        *self.unready.borrow()
+    }
+
+    async fn wait_unready(&self) {
+        let _ = self.unready.subscribe().wait_for(|v| *v).await;
+    }
+
+    fn drain(&self) {
         self.draining.send_replace(true);
     }
 
@@ -118,8 +145,9 @@ impl ServerHandle {
     pub fn shutdown(&self) {
         tracing::info!(
             runs_in_flight = self.state.metrics.runs_in_flight(),
+            drain_grace_s = self.state.config.drain_grace.as_secs_f64(),
             drain_timeout_s = self.state.config.drain_timeout.as_secs_f64(),
-            "draining: no new connections, runs in flight go on"
+            "stopping: readyz fails now, the drain begins after the grace"
         );
         self.state.shutdown.begin();
     }
@@ -144,33 +172,33 @@ pub async fn spawn(config: Config) -> std::io::Result<(SocketAddr, ServerHandle)
     let app = routes::router(Arc::clone(&state));
     let st = Arc::clone(&state);
     let task = tokio::spawn(async move {
-        let signal = {
+        let stop = {
             let st = Arc::clone(&st);
             async move { st.shutdown.wait_draining().await }
         };
-        // Small event lines must not wait for the peer's delayed ACK (Nagle): no delay.
-        let listener = axum::serve::ListenerExt::tap_io(listener, |tcp| {
-            if let Err(e) = tcp.set_nodelay(true) {
-                tracing::debug!("TCP_NODELAY not set: {e}");
-            }
-        });
-        let server = axum::serve(listener, app)
-            .with_graceful_shutdown(signal)
-            .into_future();
-        let deadline = async {
-            st.shutdown.wait_draining().await;
-            tokio::time::sleep(st.config.drain_timeout).await;
-            tracing::warn!(
+        let accept = server::accept_loop(listener, app, Arc::clone(&st), stop);
+        let phases = async {
+            st.shutdown.wait_unready().await;
+            tokio::time::sleep(st.config.drain_grace).await;
+            tracing::info!(
                 runs_in_flight = st.metrics.runs_in_flight(),
-                "drain timeout passed: ending open streams"
+                connections = st.connections.len(),
+                "draining: no new connections, runs in flight go on"
             );
-            st.shutdown.abort();
-            tokio::time::sleep(ABORT_GRACE).await;
+            st.shutdown.drain();
+            server::wait_closed(&st, st.config.drain_timeout).await;
+            if st.connections.len() > 0 {
+                tracing::warn!(
+                    runs_in_flight = st.metrics.runs_in_flight(),
+                    connections = st.connections.len(),
+                    "drain timeout passed: ending open streams"
+                );
+                st.shutdown.abort();
+                server::wait_closed(&st, st.config.stall_timeout + ABORT_GRACE).await;
+            }
         };
-        tokio::select! {
-            served = server => served,
-            () = deadline => Ok(()),
-        }
+        tokio::join!(accept, phases);
+        Ok(())
     });
     Ok((addr, ServerHandle { state, task }))
 }

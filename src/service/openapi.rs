@@ -4,8 +4,9 @@
 //! the repository holds the document for the default limits; a test keeps it current.
 
 use super::handlers::{ExampleLink, Health};
+use super::PublishedLimits;
 use crate::events::Event;
-use crate::model::{Limits, RunRequest};
+use crate::model::RunRequest;
 use crate::problem::Problem;
 use schemars::generate::SchemaSettings;
 use schemars::{JsonSchema, SchemaGenerator};
@@ -48,12 +49,17 @@ impl Components {
     }
 }
 
-fn limits_text(limits: &Limits) -> String {
+fn limits_text(published: &PublishedLimits) -> String {
+    let limits = &published.run;
     format!(
         "Limits in force: request bodies up to {} bytes; at most {} samples, {} degrees of \
          freedom and {} direct-method steps per run; simulated span up to {} s with a sample \
          interval of at least {} s; at most {} s of wall-clock time per run (then the stream \
-         ends with an `error` event of kind `wall-time`). `GET /v1/limits` returns them.",
+         ends with an `error` event of kind `wall-time`); a sweep's total cost (Σ n³ + \
+         samples·n² over its cases) up to {:e}. Transport: {} runs at once, {} connections, \
+         headers within {} s, a body within {} s (408), an idle connection closed after {} \
+         s, a client that reads nothing for {} s cut off (its run stopped, `stalled`), {} \
+         bytes of preparation memory at once (503 when busy). `GET /v1/limits` returns them.",
         limits.max_body_bytes,
         limits.max_samples,
         limits.max_dofs,
@@ -61,6 +67,14 @@ fn limits_text(limits: &Limits) -> String {
         limits.max_t_end_s,
         limits.min_interval_s,
         limits.max_wall_time_s,
+        limits.max_sweep_cost,
+        published.service.max_concurrent_runs,
+        published.service.max_connections,
+        published.service.header_read_timeout_s,
+        published.service.body_read_timeout_s,
+        published.service.keep_alive_timeout_s,
+        published.service.stall_timeout_s,
+        published.service.preparation_budget_bytes,
     )
 }
 
@@ -138,20 +152,23 @@ fn study_response(event_ref: &Value, order: &str) -> Value {
 }
 
 /// The OpenAPI document for a server with these limits.
-pub fn document(limits: &Limits) -> Value {
+pub fn document(published: &PublishedLimits) -> Value {
+    let limits = &published.run;
     let mut c = Components::new();
     let request = c.schema::<RunRequest>();
     let event = c.schema::<Event>();
     let problem_ref = c.schema::<Problem>();
-    let limits_ref = c.schema::<Limits>();
+    let limits_ref = c.schema::<PublishedLimits>();
+    // The run limits on their own (also the CLI's), part of PublishedLimits.
+    let _ = c.schema::<crate::model::Limits>();
     let examples_ref = c.schema::<Vec<ExampleLink>>();
     let health_ref = c.schema::<Health>();
     let sweep_ref = c.schema::<crate::sweep::SweepRequest>();
     let sweep_event = c.schema::<crate::sweep::SweepEvent>();
     let measure_ref = c.schema::<crate::measure::MeasurementRequest>();
     let measure_event = c.schema::<crate::measure::MeasureEvent>();
-    let limits_value = serde_json::to_value(limits).unwrap_or(Value::Null);
-    let limit_text = limits_text(limits);
+    let limits_value = serde_json::to_value(published).unwrap_or(Value::Null);
+    let limit_text = limits_text(published);
 
     let body = json!({
         "required": true,

@@ -59,6 +59,7 @@ pub fn router(state: Arc<AppState>) -> Router {
             HeaderName::from_static(REQUEST_ID),
             MakeRequestUuid,
         ))
+        .layer(axum::middleware::map_request(drop_unsafe_request_id))
         .with_state(state)
 }
 
@@ -82,6 +83,32 @@ fn cors(origins: &[String]) -> CorsLayer {
         .max_age(Duration::from_secs(600))
 }
 
+/// Longest request id taken from a client.
+pub const MAX_REQUEST_ID_LEN: usize = 128;
+
+/// Whether a client's request id is safe to log and echo: 1 to [`MAX_REQUEST_ID_LEN`]
+/// characters of `A-Z a-z 0-9 - _ . : /`.
+pub fn is_safe_request_id(id: &[u8]) -> bool {
+    !id.is_empty()
+        && id.len() <= MAX_REQUEST_ID_LEN
+        && id
+            .iter()
+            .all(|b| b.is_ascii_alphanumeric() || b"-_.:/".contains(b))
+}
+
+/// An unsafe request id is dropped, so that a generated one replaces it.
+async fn drop_unsafe_request_id<B>(mut req: Request<B>) -> Request<B> {
+    let headers = req.headers_mut();
+    let all_safe = headers
+        .get_all(REQUEST_ID)
+        .iter()
+        .all(|v| is_safe_request_id(v.as_bytes()));
+    if !all_safe || headers.get_all(REQUEST_ID).iter().count() > 1 {
+        headers.remove(REQUEST_ID);
+    }
+    req
+}
+
 fn request_span<B>(req: &Request<B>) -> Span {
     let route = req
         .extensions()
@@ -92,12 +119,13 @@ fn request_span<B>(req: &Request<B>) -> Span {
         .get(REQUEST_ID)
         .and_then(|v| v.to_str().ok())
         .unwrap_or("-");
+    // Debug formatting quotes and escapes: no value can forge another field of a text log.
     tracing::info_span!(
         "request",
-        request_id = %id,
-        method = %req.method(),
-        route = %route,
-        path = %req.uri().path(),
+        request_id = ?id,
+        method = ?req.method().as_str(),
+        route = ?route,
+        path = ?req.uri().path(),
     )
 }
 
@@ -116,7 +144,7 @@ fn log_failure(
     latency: Duration,
     _span: &Span,
 ) {
-    tracing::warn!(%failure, duration_s = latency.as_secs_f64(), "failed");
+    tracing::warn!(failure = ?failure.to_string(), duration_s = latency.as_secs_f64(), "failed");
 }
 
 fn log_end_of_stream(_trailers: Option<&axum::http::HeaderMap>, total: Duration, _span: &Span) {

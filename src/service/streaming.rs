@@ -12,6 +12,7 @@ use super::error::ApiError;
 use super::media::Format;
 use super::metrics::{Metrics, RunEnd};
 use super::AppState;
+use crate::error::{InputError, Violation};
 use crate::events::{ErrorEvent, Event};
 use crate::model::DirectMethod;
 use crate::pipeline::{Control, Outcome, Prepared, Sink};
@@ -25,7 +26,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::mpsc::error::SendTimeoutError;
-use tokio::sync::{mpsc, oneshot, watch, OwnedSemaphorePermit};
+use tokio::sync::{mpsc, oneshot, watch, OwnedSemaphorePermit, Semaphore};
 
 /// Bytes gathered into one body chunk when events are already waiting (events that are
 /// not yet computed are never waited for: each chunk goes out as soon as it exists).
@@ -35,10 +36,6 @@ const CHUNK_BYTES: usize = 32 * 1024;
 /// first bytes still go out as soon as they exist, and a slow run still streams.
 const BATCH_EVENTS: usize = 64;
 const BATCH_AGE: Duration = Duration::from_millis(20);
-
-/// How long past the run's deadline a full channel may stay full before the reader counts
-/// as stalled (the pipeline's own `wall-time` event must still get through).
-const STALL_GRACE: Duration = Duration::from_secs(1);
 
 /// What to compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -64,7 +61,7 @@ where
     match joined {
         Ok(Ok(v)) => Ok(v),
         Ok(Err(msg)) => {
-            tracing::error!(panic = %msg, "computation panicked before the response");
+            tracing::error!(panic = ?msg, "computation panicked before the response");
             Err(ApiError::Internal(msg))
         }
         Err(e) => Err(ApiError::Internal(e.to_string())),
@@ -78,8 +75,48 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "panic".to_string())
 }
 
+/// A share of the preparation memory budget, taken now or never (a refusal is 503 when
+/// the bytes are merely busy, 422 when they could never fit).
+pub struct Budget {
+    semaphore: Arc<Semaphore>,
+    metrics: Arc<Metrics>,
+    total_bytes: usize,
+}
+
+impl Budget {
+    pub fn new(state: &AppState) -> Budget {
+        Budget {
+            semaphore: Arc::clone(&state.preparation),
+            metrics: Arc::clone(&state.metrics),
+            total_bytes: state.config.preparation_budget_bytes,
+        }
+    }
+
+    pub fn reserve(&self, bytes: usize) -> Result<OwnedSemaphorePermit, ApiError> {
+        if bytes > self.total_bytes {
+            return Err(ApiError::Input(InputError::Limit(vec![Violation::new(
+                "/model",
+                format!(
+                    "preparing this request needs about {} MiB, more than the limit \
+                     preparation_budget_bytes = {} bytes",
+                    bytes >> 20,
+                    self.total_bytes
+                ),
+            )])));
+        }
+        let units = bytes.div_ceil(super::BUDGET_UNIT).max(1);
+        let units = u32::try_from(units).unwrap_or(u32::MAX);
+        Arc::clone(&self.semaphore)
+            .try_acquire_many_owned(units)
+            .map_err(|_| {
+                self.metrics.rejected_for_capacity();
+                ApiError::PreparationBusy
+            })
+    }
+}
+
 /// A run permit, now or never: 503 (counted) when none is free, or while draining.
-pub fn take_permit(state: &Arc<AppState>) -> Result<OwnedSemaphorePermit, ApiError> {
+pub fn take_permit(state: &AppState) -> Result<OwnedSemaphorePermit, ApiError> {
     if state.shutdown.is_draining() {
         return Err(ApiError::ShuttingDown);
     }
@@ -111,6 +148,7 @@ pub fn respond(
         Arc::clone(&state.metrics),
         permit,
         state.config.channel_capacity,
+        state.config.stall_timeout,
         control,
         move |control, sink| match job {
             Job::Run => prepared.run(control, sink),
@@ -154,6 +192,7 @@ pub fn spawn_computation<F>(
     metrics: Arc<Metrics>,
     permit: OwnedSemaphorePermit,
     capacity: usize,
+    stall_timeout: Duration,
     control: Control,
     job: F,
 ) -> Events
@@ -177,19 +216,14 @@ where
                 .iter()
                 .filter(|e| matches!(e, Event::Sample(_)))
                 .count();
-            let sent = match control.deadline {
-                None => tx.blocking_send(batch).is_ok(),
-                Some(d) => {
-                    let wait = d.saturating_duration_since(std::time::Instant::now()) + STALL_GRACE;
-                    match runtime.block_on(tx.send_timeout(batch, wait)) {
-                        Ok(()) => true,
-                        Err(SendTimeoutError::Timeout(_)) => {
-                            *stalled = true;
-                            false
-                        }
-                        Err(SendTimeoutError::Closed(_)) => false,
-                    }
+            // The reader takes nothing for the stall timeout: it has stalled.
+            let sent = match runtime.block_on(tx.send_timeout(batch, stall_timeout)) {
+                Ok(()) => true,
+                Err(SendTimeoutError::Timeout(_)) => {
+                    *stalled = true;
+                    false
                 }
+                Err(SendTimeoutError::Closed(_)) => false,
             };
             if sent {
                 metrics.samples_streamed(samples);
@@ -217,19 +251,25 @@ where
         let end = match result {
             Ok(Outcome::Completed { .. }) => RunEnd::Completed,
             Ok(Outcome::Failed(e)) => {
-                tracing::warn!(kind = %e.kind, detail = %e.detail, "run failed");
+                tracing::warn!(kind = ?e.kind, detail = ?e.detail, "run failed");
                 if stalled {
                     let _ = last_tx.send(Event::Error(e));
                 }
                 RunEnd::Failed
             }
             Ok(Outcome::Cancelled) if stalled => {
-                tracing::warn!("run stopped: the client stopped reading past the wall-time limit");
+                tracing::warn!(
+                    stall_timeout_s = stall_timeout.as_secs_f64(),
+                    "run stopped: the client stopped reading its stream"
+                );
+                metrics.run_stalled();
                 let _ = last_tx.send(Event::Error(ErrorEvent {
-                    kind: "wall-time".into(),
-                    detail: "the client did not read the stream within the limit \
-                             max_wall_time_s; the run was stopped"
-                        .into(),
+                    kind: "stalled".into(),
+                    detail: format!(
+                        "the client read nothing of the stream for the limit \
+                         stall_timeout_s = {} s; the run was stopped",
+                        stall_timeout.as_secs_f64()
+                    ),
                     t: None,
                 }));
                 RunEnd::Failed
@@ -240,7 +280,7 @@ where
             }
             Err(p) => {
                 let msg = panic_message(p.as_ref());
-                tracing::error!(panic = %msg, "computation panicked mid-stream");
+                tracing::error!(panic = ?msg, "computation panicked mid-stream");
                 let _ = last_tx.send(Event::Error(ErrorEvent {
                     kind: "internal".into(),
                     detail: format!("an internal error stopped the computation: {msg}"),
@@ -395,14 +435,22 @@ mod tests {
 
     fn start(metrics: &Arc<Metrics>, control: Control, samples: usize) -> Events {
         let permit = Arc::new(Semaphore::new(1)).try_acquire_owned().unwrap();
-        spawn_computation(Arc::clone(metrics), permit, 4, control, move |c, sink| {
-            for k in 0..samples {
-                if c.cancel.load(Ordering::Relaxed) || sink(sample(k as f64)).is_break() {
-                    return Outcome::Cancelled;
+        let stall = Duration::from_secs(60);
+        spawn_computation(
+            Arc::clone(metrics),
+            permit,
+            4,
+            stall,
+            control,
+            move |c, sink| {
+                for k in 0..samples {
+                    if c.cancel.load(Ordering::Relaxed) || sink(sample(k as f64)).is_break() {
+                        return Outcome::Cancelled;
+                    }
                 }
-            }
-            Outcome::Completed { verdict: None }
-        })
+                Outcome::Completed { verdict: None }
+            },
+        )
     }
 
     async fn wait_idle(metrics: &Metrics) -> bool {

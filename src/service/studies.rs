@@ -6,7 +6,7 @@
 use super::error::ApiError;
 use super::handlers::JsonBody;
 use super::media::{self, Format};
-use super::streaming::{blocking, streaming_response, take_permit, CancelOnDrop};
+use super::streaming::{blocking, streaming_response, take_permit, Budget, CancelOnDrop};
 use super::AppState;
 use crate::measure::PreparedMeasurement;
 use crate::pipeline::{Control, Outcome};
@@ -18,7 +18,9 @@ use axum::response::Response;
 use bytes::Bytes;
 use serde::Serialize;
 use std::ops::ControlFlow;
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
+use tokio::sync::mpsc::error::SendTimeoutError;
 use tokio::sync::{mpsc, OwnedSemaphorePermit};
 
 const STUDY_FORMATS: &[Format] = &[Format::Ndjson, Format::Json];
@@ -53,12 +55,15 @@ where
     let (tx, rx) = mpsc::channel::<Bytes>(state.config.channel_capacity.max(1));
     let metrics = Arc::clone(&state.metrics);
     let span = tracing::Span::current();
+    let stall = state.config.stall_timeout;
+    let runtime = tokio::runtime::Handle::current();
     tokio::task::spawn_blocking(move || {
         let _entered = span.enter();
         let workers = held.len();
         let _held = held;
         let guard = metrics.run_started();
         let mut first = true;
+        let mut stalled = false;
         let mut sink = |ev: E| {
             let mut line = Vec::with_capacity(256);
             if format == Format::Json {
@@ -71,17 +76,28 @@ where
             if format == Format::Ndjson {
                 line.push(b'\n');
             }
-            match tx.blocking_send(Bytes::from(line)) {
+            // A reader that takes nothing for the stall timeout has stalled: stop.
+            match runtime.block_on(tx.send_timeout(Bytes::from(line), stall)) {
                 Ok(()) => ControlFlow::Continue(()),
-                Err(_) => ControlFlow::Break(()),
+                Err(SendTimeoutError::Timeout(_)) => {
+                    stalled = true;
+                    ControlFlow::Break(())
+                }
+                Err(SendTimeoutError::Closed(_)) => ControlFlow::Break(()),
             }
         };
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             job(workers, &control, &mut sink)
         }));
-        if format == Format::Json {
+        if stalled {
+            tracing::warn!(
+                stall_timeout_s = stall.as_secs_f64(),
+                "study stopped: the client stopped reading its stream"
+            );
+            metrics.run_stalled();
+        } else if format == Format::Json {
             let close: &[u8] = if first { b"{\"events\":[]}" } else { b"]}" };
-            let _ = tx.blocking_send(Bytes::from_static(close));
+            let _ = runtime.block_on(tx.send_timeout(Bytes::from_static(close), stall));
         }
         guard.finish(match outcome {
             Ok(Outcome::Completed { .. }) => super::metrics::RunEnd::Completed,
@@ -107,10 +123,18 @@ pub async fn sweeps(
 ) -> Result<Response, ApiError> {
     let format = media::negotiate(headers.get(header::ACCEPT), STUDY_FORMATS)?;
     let limits = state.config.limits.clone();
-    let prepared = blocking(move || sweep::prepare(&body, &limits, None))
-        .await?
-        .map_err(ApiError::from)?;
-    let held = permits(&state, prepared.cases.len())?;
+    let budget = Budget::new(&state);
+    // Set when this handler is dropped (the client went away): validation stops.
+    let cancel = Arc::new(AtomicBool::new(false));
+    let _stop = CancelOnDrop(Arc::clone(&cancel));
+    let prepared = blocking(move || {
+        let _parsing = budget.reserve(crate::budget::parse_bytes(body.len()))?;
+        // Validation assembles (and drops) the small cases one at a time.
+        let _assembly = budget.reserve(crate::budget::assembly_bytes(140))?;
+        sweep::prepare_cancellable(&body, &limits, None, &cancel).map_err(ApiError::from)
+    })
+    .await??;
+    let held = permits(&state, prepared.header.cases)?;
     Ok(respond(
         &state,
         held,
@@ -127,9 +151,12 @@ pub async fn measurements(
 ) -> Result<Response, ApiError> {
     let format = media::negotiate(headers.get(header::ACCEPT), STUDY_FORMATS)?;
     let limits = state.config.limits.clone();
-    let prepared = blocking(move || PreparedMeasurement::parse(&body, &limits))
-        .await?
-        .map_err(ApiError::from)?;
+    let budget = Budget::new(&state);
+    let prepared = blocking(move || {
+        let _parsing = budget.reserve(crate::budget::parse_bytes(body.len()))?;
+        PreparedMeasurement::parse(&body, &limits).map_err(ApiError::from)
+    })
+    .await??;
     let held = permits(&state, 1)?;
     Ok(respond(&state, held, format, move |_, _, sink| {
         prepared.run(sink)
