@@ -60,6 +60,15 @@ impl InputError {
     }
 }
 
+/// The plausible range of every number a request gives, in its SI unit: no physical
+/// quantity of a machine (masses, lengths, stiffnesses, pressures, times, initial
+/// conditions, matrix entries) lies beyond 10¹² in magnitude, and no strictly positive one
+/// below 10⁻¹⁵. Values outside would be accepted as numbers and then fail in the numerics
+/// part-way through a stream (overflow, steps too small); they are refused up front.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+/// See [`MAX_MAGNITUDE`].
+pub const MIN_POSITIVE: f64 = 1e-15;
+
 /// Collects violations while validating; `pointer` helpers keep paths consistent.
 #[derive(Debug, Default)]
 pub struct Checker {
@@ -71,23 +80,38 @@ impl Checker {
         self.violations.push(Violation::new(pointer, detail));
     }
 
-    /// A finite number.
+    /// A finite number of plausible magnitude: |v| ≤ [`MAX_MAGNITUDE`].
     pub fn finite(&mut self, pointer: &str, v: f64) -> bool {
-        if v.is_finite() {
-            true
-        } else {
+        if !v.is_finite() {
             self.push(pointer, format!("must be a finite number, got {v}"));
             false
+        } else if v.abs() > MAX_MAGNITUDE {
+            self.push(
+                pointer,
+                format!(
+                    "must be of plausible magnitude, at most {MAX_MAGNITUDE:e} (SI units), got {v:e}"
+                ),
+            );
+            false
+        } else {
+            true
         }
     }
 
-    /// A finite, strictly positive number.
+    /// A strictly positive number of plausible magnitude: [`MIN_POSITIVE`] ≤ v ≤
+    /// [`MAX_MAGNITUDE`].
     pub fn positive(&mut self, pointer: &str, v: f64) -> bool {
         if !self.finite(pointer, v) {
             return false;
         }
-        if v > 0.0 {
+        if v >= MIN_POSITIVE {
             true
+        } else if v > 0.0 {
+            self.push(
+                pointer,
+                format!("must be positive and at least {MIN_POSITIVE:e} (SI units), got {v}"),
+            );
+            false
         } else {
             self.push(pointer, format!("must be positive, got {v}"));
             false

@@ -252,6 +252,11 @@ pub fn check_series(s: Series, at: &str) -> Result<Series, InputError> {
     }
 }
 
+/// Largest sensor offset a1 from the machine's reference point [m].
+const MAX_SENSOR_OFFSET_M: f64 = 100.0;
+
+use crate::error::MAX_MAGNITUDE;
+
 /// A validated measured run, ready to stream.
 pub struct PreparedMeasurement {
     pub series: Series,
@@ -356,7 +361,34 @@ impl PreparedMeasurement {
             })?,
         };
         let mut bad = crate::error::Checker::default();
-        bad.finite("/sensor/a1_m", sensor.a1_m);
+        if bad.finite("/sensor/a1_m", sensor.a1_m) && sensor.a1_m.abs() > MAX_SENSOR_OFFSET_M {
+            bad.push(
+                "/sensor/a1_m",
+                format!(
+                    "must lie within ±{MAX_SENSOR_OFFSET_M} m (the sensor is on the machine), \
+                     got {}",
+                    sensor.a1_m
+                ),
+            );
+        }
+        if let (Some(first), Some(last)) = (series.t.first(), series.t.last()) {
+            let span = last - first;
+            if span > limits.max_t_end_s {
+                bad.push(
+                    "/series/t",
+                    format!(
+                        "the series spans {span} s, more than the limit max_t_end_s = {} s",
+                        limits.max_t_end_s
+                    ),
+                );
+            }
+            if let Some(i) = series.t.iter().position(|t| t.abs() > MAX_MAGNITUDE) {
+                bad.push(
+                    format!("/series/t/{i}"),
+                    format!("row {i}, column t: beyond ±{MAX_MAGNITUDE:e} s"),
+                );
+            }
+        }
         if bad.positive("/sensor/footprint_length_m", footprint)
             && (2.0 * sensor.a1_m - footprint).abs() < 1e-9
         {

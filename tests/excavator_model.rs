@@ -680,10 +680,13 @@ fn machine_out_of_any_physical_scale_is_refused_before_running() {
         let text = examples::EXCAVATOR_16T_JSON.replacen(from, to, 1);
         let req = RunRequest::parse(text.as_bytes()).expect("the shape is valid");
         match excavator_dyn::pipeline::prepare(req, &Default::default()) {
-            Err(InputError::Invalid(v)) => {
-                assert_eq!(v[0].pointer, "/model", "{v:?}");
-                assert!(v[0].detail.contains("out of any physical scale"), "{v:?}");
-            }
+            // Refused as a whole machine, or (beyond 1e12 in SI units) at the field itself.
+            Err(InputError::Invalid(v)) => assert!(
+                (v[0].pointer == "/model" && v[0].detail.contains("out of any physical scale"))
+                    || (v[0].pointer.starts_with("/model/members/")
+                        && v[0].detail.contains("plausible magnitude")),
+                "{v:?}"
+            ),
             other => panic!("{to}: expected a refusal, got {:?}", other.map(|_| ())),
         }
     }

@@ -174,6 +174,14 @@ impl Matrix {
     }
 }
 
+/// Largest accepted condition number of M (as for the excavator's): beyond, fewer than
+/// four significant digits survive M⁻¹.
+const MAX_MASS_CONDITION: f64 = 1e12;
+
+/// Smallest accepted pivot of M's Cholesky factor [kg or kg·m²]: a mass matrix this small
+/// makes M⁻¹K overflow.
+const MIN_MASS_PIVOT: f64 = 1e-12;
+
 /// Violations reported for one matrix before the check stops (a million bad entries would
 /// otherwise make a million-line answer).
 const MAX_REPORTED: usize = 100;
@@ -236,7 +244,39 @@ impl MatricesModel {
                 }
             }
         }
-        if c.is_empty() && crate::linalg::cholesky(&m).is_none() {
+        let factor = if c.is_empty() {
+            crate::linalg::cholesky(&m)
+        } else {
+            None
+        };
+        if let Some(llt) = &factor {
+            // κ(M) ≥ (max Lᵢᵢ / min Lᵢᵢ)²: a cheap lower bound from the factor, as the
+            // excavator's M is bounded (its eigenvalues there, 6 × 6).
+            let l = llt.L();
+            let pivots = (0..n).map(|i| l[(i, i)] * l[(i, i)]);
+            let (lo, hi) = pivots.fold((f64::INFINITY, 0.0f64), |(lo, hi), d| {
+                (lo.min(d), hi.max(d))
+            });
+            if lo < MIN_MASS_PIVOT {
+                c.push(
+                    format!("{at}/M"),
+                    format!(
+                        "M is too small to be a mass matrix: its smallest Cholesky pivot is \
+                         {lo:.3e}, below {MIN_MASS_PIVOT:e} (SI units)"
+                    ),
+                );
+            } else if hi / lo > MAX_MASS_CONDITION {
+                c.push(
+                    format!("{at}/M"),
+                    format!(
+                        "M is too close to singular: its condition number is at least {:.3e}, \
+                         above {MAX_MASS_CONDITION:e}",
+                        hi / lo
+                    ),
+                );
+            }
+        }
+        if c.is_empty() && factor.is_none() {
             let smallest = crate::linalg::to_faer(&m)
                 .self_adjoint_eigenvalues(faer::Side::Lower)
                 .ok()

@@ -231,7 +231,7 @@ impl Default for Limits {
             max_steps: 1_000_000,
             max_wall_time_s: 120.0,
             max_sweep_cases: 1_000,
-            max_sweep_cost: 2e11,
+            max_sweep_cost: 5e10,
         }
     }
 }
@@ -310,6 +310,15 @@ pub fn parse_json<T: serde::de::DeserializeOwned + JsonSchema + 'static>(
                 column: syntax.column(),
                 message: strip_position(&syntax.to_string()),
             },
+            // serde's "duplicate field" names the object at best: name the key.
+            (InputError::Schema(_), _) => {
+                let duplicates = super::strict::duplicates(bytes);
+                if duplicates.is_empty() {
+                    shape
+                } else {
+                    InputError::Schema(duplicates)
+                }
+            }
             _ => shape,
         }
     })?;

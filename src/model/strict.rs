@@ -51,6 +51,19 @@ pub fn violations<T: JsonSchema + 'static>(bytes: &[u8]) -> Vec<Violation> {
     out
 }
 
+/// Duplicate keys of a JSON document, with their pointers (empty for a document that is
+/// not JSON).
+pub fn duplicates(bytes: &[u8]) -> Vec<Violation> {
+    let mut out = Vec::new();
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    let _ = (Reader {
+        path: String::new(),
+        out: &mut out,
+    })
+    .deserialize(&mut de);
+    out
+}
+
 /// The draft 2020-12 schema of `T`, generated once per type.
 fn schema_of<T: JsonSchema + 'static>() -> Arc<Value> {
     static CACHE: OnceLock<Mutex<HashMap<TypeId, Arc<Value>>>> = OnceLock::new();

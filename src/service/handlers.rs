@@ -79,8 +79,10 @@ pub async fn run(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     let format = media::negotiate(headers.get(header::ACCEPT), RUN_FORMATS)?;
+    // The permit first: at capacity the answer is an immediate 503, without parsing.
+    let permit = streaming::take_permit(&state)?;
     let prepared = prepare(&state, body).await?;
-    streaming::respond(&state, prepared, Job::Run, format)
+    streaming::respond(&state, permit, prepared, Job::Run, format)
 }
 
 /// `POST /v1/modes`: system, modes and statics, no time integration.
@@ -90,8 +92,9 @@ pub async fn modes(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     let format = media::negotiate(headers.get(header::ACCEPT), MODES_FORMATS)?;
+    let permit = streaming::take_permit(&state)?;
     let prepared = prepare(&state, body).await?;
-    streaming::respond(&state, prepared, Job::Modes, format)
+    streaming::respond(&state, permit, prepared, Job::Modes, format)
 }
 
 /// `POST /v1/validate`: 204 when the request would run.

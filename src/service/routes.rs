@@ -119,17 +119,26 @@ fn request_span<B>(req: &Request<B>) -> Span {
         .get(REQUEST_ID)
         .and_then(|v| v.to_str().ok())
         .unwrap_or("-");
-    // Debug formatting quotes and escapes: no value can forge another field of a text log.
+    // A method is a token, a route one of ours, a request id of the safe charset: none can
+    // hold a space or a quote. A path can hold quotes and backslashes: percent-encoded here,
+    // so that no value can forge another field of a text log.
+    let path = req.uri().path().replace('"', "%22").replace('\\', "%5C");
     tracing::info_span!(
         "request",
-        request_id = ?id,
-        method = ?req.method().as_str(),
-        route = ?route,
-        path = ?req.uri().path(),
+        request_id = %id,
+        method = %req.method(),
+        route = %route,
+        path = %path,
     )
 }
 
 fn log_response<B>(res: &Response<B>, latency: Duration, _span: &Span) {
+    // A refusal for capacity is routine and can come thousands of times a second under
+    // overload: counted in /metrics, logged at debug only, so that shedding stays cheap.
+    if res.status() == axum::http::StatusCode::SERVICE_UNAVAILABLE {
+        tracing::debug!(status = 503, duration_s = latency.as_secs_f64(), "response");
+        return;
+    }
     tracing::info!(
         status = res.status().as_u16(),
         duration_s = latency.as_secs_f64(),
@@ -137,13 +146,19 @@ fn log_response<B>(res: &Response<B>, latency: Duration, _span: &Span) {
     );
 }
 
-/// 5xx responses (503 for capacity is routine, hence a warning) and bodies that ended
+/// 5xx responses but 503 (routine, see [`log_response`]) and bodies that ended
 /// abnormally (a CSV stream of a failed run).
 fn log_failure(
     failure: tower_http::classify::ServerErrorsFailureClass,
     latency: Duration,
     _span: &Span,
 ) {
+    if matches!(
+        failure,
+        tower_http::classify::ServerErrorsFailureClass::StatusCode(s) if s.as_u16() == 503
+    ) {
+        return;
+    }
     tracing::warn!(failure = ?failure.to_string(), duration_s = latency.as_secs_f64(), "failed");
 }
 

@@ -128,15 +128,15 @@ pub fn take_permit(state: &AppState) -> Result<OwnedSemaphorePermit, ApiError> {
     })
 }
 
-/// Take a run permit (never wait: 503 when none is free), start the computation and
-/// return the streaming response.
+/// With a run permit (taken before preparation: at capacity, 503 at once), start the
+/// computation and return the streaming response.
 pub fn respond(
     state: &Arc<AppState>,
+    permit: OwnedSemaphorePermit,
     prepared: Prepared,
     job: Job,
     format: Format,
 ) -> Result<Response, ApiError> {
-    let permit = take_permit(state)?;
     let control = Control::new(prepared.limits.max_wall_time_s);
     let encoder = Encoder::new(
         format,
