@@ -336,7 +336,7 @@ fn temperature_outside_the_bulk_modulus_law_is_rejected() {
 }
 
 #[test]
-fn boom_mode_frequency_and_damping_are_plausible() {
+fn boom_mode_frequency_and_damping() {
     let (sys, _) = build(&default_model(80.0));
     // K φ = ω² M φ through Cholesky of M; ζ = φᵀFφ/(2ω) for mass-normalized φ.
     let l = sys.m.clone().cholesky().expect("SPD").l();
@@ -353,8 +353,10 @@ fn boom_mode_frequency_and_damping_are_plausible() {
     let phi = phis.column(j);
     let zeta = (phi.transpose() * &sys.f * phi)[(0, 0)] / (2.0 * omega);
     let hz = omega / (2.0 * std::f64::consts::PI);
-    assert!((2.5..3.0).contains(&hz), "boom mode {hz} Hz");
-    assert!((0.04..0.06).contains(&zeta), "boom ζ = {zeta}");
+    // What the model gives (M, K, F are pinned entrywise by tests/assembly_reference.rs);
+    // the bands are the rounding of the quoted figures. J_y left out of M gives 2.77 Hz.
+    assert!((hz - 2.6799).abs() <= 5e-4, "boom mode {hz} Hz");
+    assert!((zeta - 0.04553).abs() <= 5e-5, "boom ζ = {zeta}");
 }
 
 #[test]

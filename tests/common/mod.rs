@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod machine;
+
 use excavator_dyn::events::{Event, SummaryEvent};
 use excavator_dyn::model::{Limits, RunRequest};
 use excavator_dyn::pipeline::{self, Control, Outcome};

@@ -1,0 +1,207 @@
+//! The default machine's M, K and F assembled a second way (tests/common/machine.rs): the
+//! kinetic energy of each member from finite-difference velocities of its mass centre and
+//! its rotation, the potential energy's Hessian by finite differences, the Rayleigh
+//! dissipation function likewise — compared entry by entry with `src/assembly/` at 1e-6,
+//! so that a dropped inertia, a missing term or a wrong factor cannot pass. Then the
+//! statics and chamber gains the indicators use, and the modes at bands as narrow as the
+//! model allows.
+
+mod common;
+
+use common::machine::Machine;
+use excavator_dyn::analysis::normal_modes;
+use excavator_dyn::assembly::excavator::assemble;
+use excavator_dyn::assembly::ExcavatorAssembly;
+use excavator_dyn::examples;
+use excavator_dyn::model::excavator::ExcavatorModel;
+use excavator_dyn::model::Model;
+use excavator_dyn::system::LinearSystem;
+use nalgebra::DMatrix;
+
+fn default_model(temperature_c: f64) -> ExcavatorModel {
+    match examples::default_request(temperature_c).model {
+        Model::Excavator(m) => *m,
+        Model::Matrices(_) => unreachable!("the default is an excavator"),
+    }
+}
+
+fn build(m: &ExcavatorModel) -> (LinearSystem, ExcavatorAssembly) {
+    assemble(m, "/model").expect("the default machine assembles")
+}
+
+/// Entry by entry: |code − reference| ≤ 1e-6 |reference|, plus 1e-11 of the entry's
+/// diagonal scale √(X_jj X_kk) for the entries that are zero (the finite differences leave
+/// round-off of about 1e-13 of that scale there).
+fn assert_entrywise(name: &str, code: &DMatrix<f64>, reference: &DMatrix<f64>) {
+    let mut worst: f64 = 0.0;
+    for j in 0..6 {
+        for k in 0..6 {
+            let (a, b) = (code[(j, k)], reference[(j, k)]);
+            let scale = (reference[(j, j)] * reference[(k, k)]).abs().sqrt();
+            let tol = 1e-6 * b.abs() + 1e-11 * scale;
+            assert!(
+                (a - b).abs() <= tol,
+                "{name}[{j}][{k}]: assembled {a:e}, reference {b:e} (difference {:e}, allowed {tol:e})\ncode\n{code}\nreference\n{reference}",
+                (a - b).abs()
+            );
+            if b != 0.0 && b.abs() > 1e-9 * scale {
+                worst = worst.max((a - b).abs() / b.abs());
+            }
+        }
+    }
+    println!("{name}: worst relative difference {worst:.1e}");
+}
+
+fn reference<'a>(model: &'a ExcavatorModel, asm: &ExcavatorAssembly) -> Machine<'a> {
+    // E_u and η from the oil law, which tests/excavator_model.rs checks against the paper's
+    // Table 1 and the Walther relation.
+    Machine::new(model, asm.oil.bulk_modulus_pa, asm.oil.viscosity_pa_s)
+}
+
+#[test]
+fn mass_matrix_is_the_kinetic_energy_of_the_members() {
+    for t in [80.0, 90.0] {
+        let model = default_model(t);
+        let (sys, asm) = build(&model);
+        assert_entrywise("M", &sys.m, &reference(&model, &asm).mass_matrix());
+    }
+}
+
+#[test]
+fn stiffness_matrix_is_the_hessian_of_the_potential() {
+    for t in [80.0, 90.0] {
+        let model = default_model(t);
+        let (sys, asm) = build(&model);
+        assert_entrywise("K", &sys.k, &reference(&model, &asm).stiffness_matrix());
+    }
+}
+
+#[test]
+fn damping_matrix_is_the_dissipation_function() {
+    for t in [80.0, 90.0] {
+        let model = default_model(t);
+        let (sys, asm) = build(&model);
+        assert_entrywise("F", &sys.f, &reference(&model, &asm).damping_matrix());
+    }
+}
+
+#[test]
+fn every_member_inertia_counts() {
+    // Each J_y and J_z enters M: removing one from the reference moves an entry of M by far
+    // more than the 1e-6 the comparison allows (the smallest, the bucket's J_y = 150 kg·m²,
+    // is 40 % of M55).
+    let model = default_model(80.0);
+    let (sys, asm) = build(&model);
+    for i in 0..5 {
+        for axis in ["y", "z"] {
+            let mut m = model.clone();
+            match axis {
+                "y" => m.members[i].j_y_kg_m2 = 0.0,
+                _ if i == 0 => continue, // the undercarriage does not slew
+                _ => m.members[i].j_z_kg_m2 = Some(0.0),
+            }
+            let r = Machine::new(&m, asm.oil.bulk_modulus_pa, asm.oil.viscosity_pa_s);
+            let diff = (&sys.m - r.mass_matrix()).amax();
+            let inertia = match axis {
+                "y" => model.members[i].j_y_kg_m2,
+                _ => model.members[i].j_z_kg_m2.unwrap_or(0.0),
+            };
+            assert!(
+                (diff - inertia).abs() <= 1e-6 * inertia,
+                "J_{axis} of member {i}: M moves by {diff}, the inertia is {inertia}"
+            );
+        }
+    }
+}
+
+#[test]
+fn static_reactions_and_chamber_gains_follow_from_the_geometry() {
+    let model = default_model(80.0);
+    let (_, asm) = build(&model);
+    let r = reference(&model, &asm);
+    let (near, far) = r.static_reactions();
+    let s = &asm.statics;
+    assert!((s.near_track_n - near).abs() <= 1e-9 * near, "{} vs {near}", s.near_track_n);
+    assert!((s.far_track_n - far).abs() <= 1e-9 * near, "{} vs {far}", s.far_track_n);
+    // Default machine: about 60 kN on the far track at rest (docs/model.md §9).
+    assert!((59e3..61e3).contains(&far), "far track {far} N");
+    let (k_o, b_o, a) = r.ground();
+    assert_eq!(asm.ground.k_o_n_per_m, k_o);
+    assert_eq!(asm.ground.b_o_ns_per_m, b_o);
+    assert_eq!(asm.ground.half_gauge_m, a);
+
+    for (i, key) in ["boom", "stick", "bucket"].iter().enumerate() {
+        let joint = i + 3;
+        let ic = r.transmission(i);
+        let (v1, v2) = r.volumes(i);
+        let (a1, a2) = (r.head_area(i), r.rod_area(i));
+        // Holding force by virtual work: F · i_c · n = ∂(g Σ m z)/∂θ_joint.
+        let force = r.gravity_gradient(joint) / (ic * r.count(i));
+        let (p_head, p_rod) = if force >= 0.0 {
+            (force / a1, 0.0)
+        } else {
+            (0.0, -force / a2)
+        };
+        let chamber = |side: &str| {
+            asm.chambers
+                .iter()
+                .find(|c| c.name == format!("{key} {side}"))
+                .unwrap_or_else(|| panic!("{key} {side}"))
+        };
+        let (head, rod) = (chamber("head"), chamber("rod"));
+        assert_eq!((head.coordinate, rod.coordinate), (joint, joint));
+        let p_scale = p_head.max(p_rod);
+        assert!((head.static_pressure_pa - p_head).abs() <= 1e-6 * p_scale, "{key} head");
+        assert!((rod.static_pressure_pa - p_rod).abs() <= 1e-6 * p_scale, "{key} rod");
+        // Δp = −E A1 Δc / V1 in the head, +E A2 Δc / V2 in the rod, Δc = i_c Δθ.
+        let (g_head, g_rod) = (-r.e * a1 * ic / v1, r.e * a2 * ic / v2);
+        assert!((head.dp_per_rad - g_head).abs() <= 1e-6 * g_head.abs(), "{key} head gain");
+        assert!((rod.dp_per_rad - g_rod).abs() <= 1e-6 * g_rod.abs(), "{key} rod gain");
+    }
+}
+
+/// The modes the `modes` event reports (complex modes of the state matrix). Since M, K, F
+/// are pinned to the reference at 1e-6, the bands only absorb the rounding of the figures
+/// quoted here: ±0.0005 Hz on a frequency, ±0.00005 on a damping ratio. A change of any
+/// input of the default machine or of the model moves at least one out (J_y left out of M:
+/// stick 11.95 → 15.24 Hz, boom 2.680 → 2.766 Hz).
+#[test]
+fn modes_of_the_default_machine() {
+    let (sys, _) = build(&default_model(80.0));
+    let complex = excavator_dyn::analysis::complex_modes(&sys).expect("modes");
+    let under: Vec<_> = complex
+        .modes
+        .iter()
+        .filter(|m| m.damped_frequency_hz > 0.0)
+        .map(|m| {
+            (
+                sys.coordinates[m.dominant_coordinate].as_str(),
+                m.frequency_hz,
+                m.damping_ratio,
+            )
+        })
+        .collect();
+    let want = [
+        ("theta2", 1.3155, 0.01625),
+        ("theta3", 2.6802, 0.04552),
+        ("theta4", 11.9506, 0.15571),
+        ("theta5", 16.7507, 0.34898),
+    ];
+    assert_eq!(under.len(), want.len(), "{under:?}");
+    for ((name, hz, zeta), (w_name, w_hz, w_zeta)) in under.iter().zip(want) {
+        assert_eq!(*name, w_name, "{under:?}");
+        assert!((hz - w_hz).abs() <= 5e-4, "{name}: {hz} Hz, want {w_hz}");
+        assert!((zeta - w_zeta).abs() <= 5e-5, "{name}: ζ = {zeta}, want {w_zeta}");
+    }
+    // The other four are over-damped (the ground and the stiff oil columns).
+    assert_eq!(complex.modes.len(), 8);
+    // The undamped boom mode (normal modes, K φ = ω² M φ) sits 0.0003 Hz below its damped
+    // counterpart's |λ|/2π.
+    let normal = normal_modes(&sys).expect("SPD");
+    let boom = normal
+        .modes
+        .iter()
+        .find(|m| sys.coordinates[m.dominant_coordinate] == "theta3")
+        .expect("a boom mode");
+    assert!((boom.frequency_hz - 2.6799).abs() <= 5e-4, "{}", boom.frequency_hz);
+}
