@@ -293,3 +293,45 @@ fn cli_validate_and_modes() {
         .collect();
     assert_eq!(names, ["run", "system", "modes", "static"]);
 }
+
+/// A stiff system (a 16 kHz mode beside a 0.16 Hz one): BDF at rtol 1e-8 must resolve the
+/// fast oscillation and reaches the step limit (1 000 000) about 0.49 s into the run. The
+/// stream carries every sample up to there, then the `error` event; the CLI exits 1.
+#[test]
+fn cli_run_that_fails_mid_stream_exits_one() {
+    let stiff = r#"{"model": {"kind": "matrices", "coordinates": ["slow", "fast"],
+        "M": [[1, 0], [0, 1]], "F": [[0.01, 0], [0, 0]], "K": [[1, -0.5], [-0.5, 1e10]]},
+      "initial": {"displacement": {"slow": 0.01, "fast": 0.001}},
+      "sampling": {"t_end_s": 10, "interval_s": 0.01}}"#;
+    let (code, out, _) = cli(&["run", "-"], stiff);
+    assert_eq!(code, 1);
+    let lines: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("each line is JSON"))
+        .collect();
+    let names: Vec<&str> = lines.iter().map(|l| l["event"].as_str().unwrap()).collect();
+    assert_eq!(&names[..4], ["run", "system", "modes", "static"]);
+    let last = lines.last().unwrap();
+    assert_eq!(last["event"], "error", "{last}");
+    assert_eq!(last["kind"], "step-limit", "{last}");
+    let t_fail = last["t"].as_f64().unwrap();
+    assert!(
+        last["detail"].as_str().unwrap().contains("1000000 steps"),
+        "{last}"
+    );
+    // Every sample before the failure, none after, no summary.
+    let times: Vec<f64> = lines[4..lines.len() - 1]
+        .iter()
+        .map(|l| {
+            assert_eq!(l["event"], "sample");
+            l["t"].as_f64().unwrap()
+        })
+        .collect();
+    assert!(t_fail > 0.1 && t_fail < 10.0, "{t_fail}");
+    assert_eq!(
+        times.len(),
+        (t_fail / 0.01).floor() as usize + 1,
+        "{t_fail}"
+    );
+    assert!(times.iter().all(|&t| t <= t_fail));
+}

@@ -144,7 +144,10 @@ fn streamed_states_are_the_matrix_exponential_solution() {
             .zip(&r.reference)
             .map(|(s, y)| (s.exact[i] - y[i]).abs())
             .fold(0.0, f64::max);
-        println!("theta{i}: max |q| {scale:.4e}, streamed vs e^(At) y0 {:.1e} of it", worst / scale);
+        println!(
+            "theta{i}: max |q| {scale:.4e}, streamed vs e^(At) y0 {:.1e} of it",
+            worst / scale
+        );
         assert!(
             worst <= 1e-6 * scale,
             "theta{i}: streamed exact differs from e^(At) y0 by {worst:e} (max |q| {scale:e})"
@@ -183,10 +186,11 @@ fn far_track_reaction_follows_its_own_formula() {
         .iter()
         .map(|y| far_static - k_o * (y[0] - a * y[1]))
         .fold(f64::INFINITY, f64::min);
-    let (k_min, far_min) = far
-        .iter()
-        .enumerate()
-        .fold((0, f64::INFINITY), |acc, (k, &f)| if f < acc.1 { (k, f) } else { acc });
+    let (k_min, far_min) =
+        far.iter().enumerate().fold(
+            (0, f64::INFINITY),
+            |acc, (k, &f)| if f < acc.1 { (k, f) } else { acc },
+        );
     assert!(
         (spring_only - far_min).abs() > 1e-3 * swing,
         "{spring_only} vs {far_min}"
@@ -315,9 +319,20 @@ fn chamber_pressures_follow_the_volume_change() {
                 .find(|x| x.name == name)
                 .unwrap_or_else(|| panic!("{name}"));
             let tol = 1e-6 * change;
-            assert!((got.static_pa - p0).abs() <= 1e-6 * p0.abs().max(1.0), "{name} static");
-            assert!((got.min_pa - lo).abs() <= tol, "{name}: min {} vs {lo}", got.min_pa);
-            assert!((got.max_pa - hi).abs() <= tol, "{name}: max {} vs {hi}", got.max_pa);
+            assert!(
+                (got.static_pa - p0).abs() <= 1e-6 * p0.abs().max(1.0),
+                "{name} static"
+            );
+            assert!(
+                (got.min_pa - lo).abs() <= tol,
+                "{name}: min {} vs {lo}",
+                got.min_pa
+            );
+            assert!(
+                (got.max_pa - hi).abs() <= tol,
+                "{name}: max {} vs {hi}",
+                got.max_pa
+            );
             assert!(
                 (got.max_abs_change_pa - change).abs() <= tol,
                 "{name}: change {} vs {change}",
@@ -331,8 +346,16 @@ fn chamber_pressures_follow_the_volume_change() {
     // docs/model.md §10: the paper's case drives the boom head to about 78 MPa and the rod
     // chamber to about −290 MPa in the linear model.
     let boom = |n: &str| sum.pressures.iter().find(|x| x.name == n).unwrap();
-    assert!((75e6..81e6).contains(&boom("boom head").max_pa), "{:?}", boom("boom head"));
-    assert!((-300e6..-280e6).contains(&boom("boom rod").min_pa), "{:?}", boom("boom rod"));
+    assert!(
+        (75e6..81e6).contains(&boom("boom head").max_pa),
+        "{:?}",
+        boom("boom head")
+    );
+    assert!(
+        (-300e6..-280e6).contains(&boom("boom rod").min_pa),
+        "{:?}",
+        boom("boom rod")
+    );
 }
 
 #[test]
@@ -347,20 +370,21 @@ fn coordinate_indicators_follow_from_the_samples() {
         .map(|(k, n)| ([0, 1, 3, 4, 5][k], n))
     {
         let c = &sum.coordinates[*name];
-        let (k_peak, peak) = s
-            .iter()
-            .enumerate()
-            .fold((0, 0.0), |acc, (k, x)| {
-                if x.exact[i].abs() > acc.1 {
-                    (k, x.exact[i].abs())
-                } else {
-                    acc
-                }
-            });
+        let (k_peak, peak) = s.iter().enumerate().fold((0, 0.0), |acc, (k, x)| {
+            if x.exact[i].abs() > acc.1 {
+                (k, x.exact[i].abs())
+            } else {
+                acc
+            }
+        });
         assert_eq!(c.peak, peak, "{name} peak");
         assert_eq!(c.peak_time_s, s[k_peak].t, "{name} peak time");
         let rms = (s.iter().map(|x| x.exact[i].powi(2)).sum::<f64>() / s.len() as f64).sqrt();
-        assert!((c.rms - rms).abs() <= 1e-12 * rms, "{name} rms {} vs {rms}", c.rms);
+        assert!(
+            (c.rms - rms).abs() <= 1e-12 * rms,
+            "{name} rms {} vs {rms}",
+            c.rms
+        );
         // Damping time: the last sample with |q| above threshold × peak (docs/model.md §7).
         let last = s
             .iter()
@@ -425,7 +449,8 @@ fn each_criterion_passes_and_fails_on_the_right_side_of_its_limit() {
     let xt = model(&request()).support.tipping_line_m();
     let (mut stab, mut over) = (0.0, 0.0);
     for i in 0..5 {
-        let arm = common::machine::G * mach.model.members[i].mass_kg * (xt - mach.centre(&pose, i)[0]);
+        let arm =
+            common::machine::G * mach.model.members[i].mass_kg * (xt - mach.centre(&pose, i)[0]);
         if arm >= 0.0 {
             stab += arm;
         } else {
@@ -442,21 +467,36 @@ fn each_criterion_passes_and_fails_on_the_right_side_of_its_limit() {
     // (criterion, the value it must report, at_least)
     type Set = fn(&mut Criteria, f64);
     let numeric: [(&str, Set, f64, bool); 5] = [
-        ("min_stability_margin", |c, l| c.min_stability_margin = Some(l), st.margin, true),
+        (
+            "min_stability_margin",
+            |c, l| c.min_stability_margin = Some(l),
+            st.margin,
+            true,
+        ),
         (
             "min_static_stability_ratio",
             |c, l| c.min_static_stability_ratio = Some(l),
             st.static_stability_ratio,
             true,
         ),
-        ("max_damping_time_s", |c, l| c.max_damping_time_s = Some(l), worst_dt, false),
+        (
+            "max_damping_time_s",
+            |c, l| c.max_damping_time_s = Some(l),
+            worst_dt,
+            false,
+        ),
         (
             "max_crosscheck_rel_diff",
             |c, l| c.max_crosscheck_rel_diff = Some(l),
             crosscheck,
             false,
         ),
-        ("min_damping_ratio", |c, l| c.min_damping_ratio = Some(l), min_zeta, true),
+        (
+            "min_damping_ratio",
+            |c, l| c.min_damping_ratio = Some(l),
+            min_zeta,
+            true,
+        ),
     ];
     for (name, set, value, at_least) in numeric {
         let nudge = 1e-9 * value.abs();
@@ -475,7 +515,10 @@ fn each_criterion_passes_and_fails_on_the_right_side_of_its_limit() {
             assert_eq!(got.name, name);
             assert_eq!(got.value, Some(value), "{name} reports its value");
             assert_eq!(got.limit, limit);
-            assert_eq!(got.passed, passes, "{name}: value {value:e}, limit {limit:e}");
+            assert_eq!(
+                got.passed, passes,
+                "{name}: value {value:e}, limit {limit:e}"
+            );
             assert_eq!(v.passed, passes);
         }
     }
@@ -491,7 +534,13 @@ fn each_criterion_passes_and_fails_on_the_right_side_of_its_limit() {
     assert!(by("require_stable").passed && by("require_stable").value == Some(0.0));
     assert!(!v.passed, "one failed criterion fails the verdict");
     let v = verdict(&flags, &ind, min_zeta, false);
-    assert!(!v.criteria.iter().find(|c| c.name == "require_stable").unwrap().passed);
+    assert!(
+        !v.criteria
+            .iter()
+            .find(|c| c.name == "require_stable")
+            .unwrap()
+            .passed
+    );
     // `false` asks for nothing.
     let off = Criteria {
         no_lift_off: Some(false),
@@ -528,13 +577,18 @@ fn criteria_in_a_request_decide_the_outcome() {
         max_damping_time_s: Some(worst_dt / factor),
         max_crosscheck_rel_diff: Some(crosscheck / factor),
         min_damping_ratio: Some(min_zeta * factor),
-        no_lift_off: None,
         require_stable: Some(true),
+        ..Criteria::default()
     };
     let mut req = request();
     req.criteria = Some(all(0.99));
     let (events, outcome) = run_request(req.clone());
-    assert_eq!(outcome, Outcome::Completed { verdict: Some(true) });
+    assert_eq!(
+        outcome,
+        Outcome::Completed {
+            verdict: Some(true)
+        }
+    );
     let v = summary(&events).verdict.clone().unwrap();
     assert!(v.passed && v.criteria.len() == 6, "{v:?}");
     // 1 % beyond each limit, and lift-off refused.
@@ -544,7 +598,12 @@ fn criteria_in_a_request_decide_the_outcome() {
         ..all(1.01)
     });
     let (events, outcome) = run_request(req);
-    assert_eq!(outcome, Outcome::Completed { verdict: Some(false) });
+    assert_eq!(
+        outcome,
+        Outcome::Completed {
+            verdict: Some(false)
+        }
+    );
     let v = summary(&events).verdict.clone().unwrap();
     assert_eq!(v.criteria.len(), 6);
     for c in &v.criteria {
@@ -564,16 +623,28 @@ fn no_lift_off_passes_below_the_lift_off_scale() {
         .unwrap();
     let mut req = request();
     req.direct.method = DirectMethod::None;
-    req.initial.as_mut().unwrap().velocity.insert("theta3".into(), -2.0 * scale * 0.5);
+    req.initial
+        .as_mut()
+        .unwrap()
+        .velocity
+        .insert("theta3".into(), -2.0 * scale * 0.5);
     req.criteria = Some(Criteria {
         no_lift_off: Some(true),
         ..Criteria::default()
     });
     let (events, outcome) = run_request(req);
-    assert_eq!(outcome, Outcome::Completed { verdict: Some(true) });
+    assert_eq!(
+        outcome,
+        Outcome::Completed {
+            verdict: Some(true)
+        }
+    );
     let s = summary(&events);
     let st = s.stability.as_ref().unwrap();
     assert!(!st.lift_off && (st.margin - 0.5).abs() < 1e-6, "{st:?}");
     let c = &s.verdict.as_ref().unwrap().criteria[0];
-    assert_eq!((c.name.as_str(), c.value, c.passed), ("no_lift_off", Some(0.0), true));
+    assert_eq!(
+        (c.name.as_str(), c.value, c.passed),
+        ("no_lift_off", Some(0.0), true)
+    );
 }
