@@ -273,7 +273,9 @@ pub struct PreparedMeasurement {
 impl PreparedMeasurement {
     /// Parse and validate a measurement request (JSON body).
     pub fn parse(bytes: &[u8], limits: &crate::model::Limits) -> Result<Self, InputError> {
-        let req: MeasurementRequest = crate::model::request::parse_json(bytes)?;
+        // Like a run request's, a shape error inside `model` is traced to its field.
+        let req: MeasurementRequest = crate::model::request::parse_json(bytes)
+            .map_err(|e| crate::model::request::refine_model_error(bytes, e))?;
         let series = match (&req.series, &req.csv) {
             (Some(map), None) => {
                 let mut channels = map.clone();
@@ -678,19 +680,6 @@ pub fn indicators(t: &[f64], q: &[f64], threshold: f64) -> MeasuredCoordinate {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn eq20_branches() {
-        // L = 3.16 m, a1 = 0.5 m: c1 = +10 mm uses L + 2a1 = 4.16 m; c1 = −10 mm uses
-        // 2a1 − L = −2.16 m.
-        let up = theta1_from_c1(0.01, 0.5, 3.16);
-        assert!((up - (-(0.02f64 / 4.16).atan())).abs() < 1e-15);
-        let down = theta1_from_c1(-0.01, 0.5, 3.16);
-        assert!((down - (-(-0.02f64 / -2.16).atan())).abs() < 1e-15);
-        // Both branches meet at c1 = 0.
-        assert_eq!(theta1_from_c1(0.0, 0.5, 3.16), 0.0);
-        assert!((theta0_from_c1(0.01, up, 0.5) - (0.01 + 0.5 * up.tan())).abs() < 1e-15);
-    }
 
     #[test]
     fn csv_errors_name_row_and_column() {

@@ -262,7 +262,8 @@ pub fn prepare_cancellable(
     }
     // Fill the base's defaults first so that every defaulted field has a pointer.
     let base_bytes = serde_json::to_vec(&req.base).unwrap_or_default();
-    let base: RunRequest = crate::model::request::parse_json(&base_bytes).map_err(|e| {
+    // RunRequest::parse, not parse_json: it recovers the pointer inside the model.
+    let base: RunRequest = RunRequest::parse(&base_bytes).map_err(|e| {
         InputError::Schema(
             e.violations()
                 .into_iter()

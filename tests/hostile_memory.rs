@@ -6,6 +6,8 @@
 
 mod common;
 
+use common::hostile::{self, Case};
+
 use reqwest::header::CONTENT_TYPE;
 use reqwest::{Client, StatusCode};
 use serde_json::Value;
@@ -18,10 +20,7 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_excavator-dyn");
 
-/// The endpoints every case is sent to (those that take a run request).
-const ENDPOINTS: [&str; 3] = ["/v1/runs", "/v1/modes", "/v1/validate"];
-
-/// Passes of the whole corpus after the warm-up (75 cases × 3 endpoints each).
+/// Passes of the whole corpus after the warm-up (every case on every endpoint it applies to).
 const PASSES: usize = 24;
 
 /// Guards against a hung server (a failure, not a timing assertion).
@@ -136,68 +135,6 @@ fn mib(kib: u64) -> f64 {
     kib as f64 / 1024.0
 }
 
-/// One hostile request: name, content type ("" for none), body, expected status, pointer
-/// an error must start with.
-struct Case {
-    name: String,
-    content_type: String,
-    body: Vec<u8>,
-    status: u16,
-    pointer: Option<String>,
-}
-
-impl Case {
-    fn generated(name: &str, body: String, status: u16) -> Case {
-        Case {
-            name: name.into(),
-            content_type: "application/json".into(),
-            body: body.into_bytes(),
-            status,
-            pointer: None,
-        }
-    }
-}
-
-/// tests/hostile/corpus.json plus the generated cases, built exactly as
-/// `hostile_corpus_gets_problem_documents` in tests/service_studies.rs builds them.
-fn corpus() -> Vec<Case> {
-    let corpus: Vec<Value> =
-        serde_json::from_str(include_str!("hostile/corpus.json")).expect("corpus parses");
-    assert!(corpus.len() >= 60, "{} cases", corpus.len());
-    let mut cases: Vec<Case> = corpus
-        .iter()
-        .map(|c| Case {
-            name: c["name"].as_str().unwrap().to_string(),
-            content_type: c["content_type"].as_str().unwrap().to_string(),
-            body: c["body"].as_str().unwrap().as_bytes().to_vec(),
-            status: c["status"].as_u64().unwrap() as u16,
-            pointer: c.get("pointer").and_then(|p| p.as_str()).map(String::from),
-        })
-        .collect();
-    // Deeply nested but grammatical JSON of the wrong shape: 422 at the top…
-    let deep = format!("{}{}", "[".repeat(100_000), "]".repeat(100_000));
-    cases.push(Case::generated("deep-nesting", deep, 422));
-    // …and inside the model.
-    let deep = format!(
-        r#"{{"model":{}{}}}"#,
-        "[".repeat(100_000),
-        "]".repeat(100_000)
-    );
-    cases.push(Case::generated("deep-model", deep, 422));
-    // Deep objects: serde's recursion limit ends the parse (400).
-    let deep = format!(
-        r#"{{"model":{}1{}}}"#,
-        r#"{"a":"#.repeat(100_000),
-        "}".repeat(100_000)
-    );
-    cases.push(Case::generated("deep-objects", deep, 400));
-    let huge = format!(r#"{{"schema_version":"{}"}}"#, "x".repeat(10 << 20));
-    cases.push(Case::generated("10MB-string", huge, 413));
-    let padded = format!("{}{}", " ".repeat(2 << 20), "{}");
-    cases.push(Case::generated("2MB-whitespace", padded, 413));
-    cases
-}
-
 /// Sends one case to one endpoint and checks the problem document.
 async fn check(client: &Client, server: &ServerProcess, case: &Case, path: &str) {
     let name = &case.name;
@@ -242,7 +179,7 @@ async fn check(client: &Client, server: &ServerProcess, case: &Case, path: &str)
         assert!(
             errors.iter().any(|e| e["pointer"]
                 .as_str()
-                .is_some_and(|s| s.starts_with(ptr.as_str()))),
+                .is_some_and(|s| hostile::pointer_matches(s, ptr))),
             "{name} on {path}: no error at {ptr}: {p}"
         );
     }
@@ -269,9 +206,11 @@ async fn healthz(client: &Client, server: &mut ServerProcess) {
 async fn pass(client: &Client, server: &mut ServerProcess, cases: &[Case]) -> usize {
     let mut n = 0;
     for case in cases {
-        for path in ENDPOINTS {
-            check(client, server, case, path).await;
-            n += 1;
+        for path in hostile::ENDPOINTS {
+            if let Some(c) = hostile::adapt(case, path) {
+                check(client, server, &c, path).await;
+                n += 1;
+            }
         }
     }
     healthz(client, server).await;
@@ -302,7 +241,7 @@ async fn hostile_corpus_leaves_memory_at_its_baseline() {
         .expect("`excavator-dyn example` runs");
     assert!(example.status.success(), "`excavator-dyn example` succeeds");
     let example = String::from_utf8(example.stdout).expect("UTF-8 request");
-    let cases = corpus();
+    let cases = hostile::cases();
 
     let mut server = ServerProcess::start();
     let pid = server.pid();
@@ -332,10 +271,10 @@ async fn hostile_corpus_leaves_memory_at_its_baseline() {
     // Allocator noise of a healthy server: max(8 MiB, 10 % of the baseline).
     let slack = (8 * 1024).max(baseline / 10);
     eprintln!(
-        "hostile_memory: {} cases × {} endpoints = {warm} requests a pass; \
+        "hostile_memory: {} cases on up to {} endpoints = {warm} requests a pass; \
          RSS after the warm-up (baseline) {baseline} KiB ({:.1} MiB), slack {slack} KiB",
         cases.len(),
-        ENDPOINTS.len(),
+        hostile::ENDPOINTS.len(),
         mib(baseline)
     );
 

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::raw_post;
+use common::{hostile, raw_post};
 use excavator_dyn::service::{self, Config, ServerHandle};
 use reqwest::header::{ACCEPT, CONTENT_TYPE};
 use reqwest::{Client, StatusCode};
@@ -146,109 +146,48 @@ async fn measurement_reconstructs_and_refuses_bad_rows() {
     assert_eq!(r.status(), StatusCode::PAYLOAD_TOO_LARGE);
 }
 
-/// (name, content type, body, expected status, pointer an error must start with).
-type Case = (String, String, Vec<u8>, u16, Option<String>);
-
-/// At least 60 hostile or malformed requests (tests/hostile/corpus.json) plus generated
-/// ones (deep nesting, a 10 MB string, a 2 MB body): each gets the documented 4xx problem
-/// document on every POST endpoint, and the server keeps answering.
+/// The hostile corpus (tests/common/hostile.rs: tests/hostile/corpus.json, generated deep and
+/// huge bodies, broken excavator requests): each case gets the documented 4xx problem
+/// document on every POST endpoint it applies to, and the server keeps answering.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn hostile_corpus_gets_problem_documents() {
     let s = start().await;
-    let corpus: Vec<Value> =
-        serde_json::from_str(include_str!("hostile/corpus.json")).expect("corpus parses");
-    assert!(corpus.len() >= 60, "{} cases", corpus.len());
-    let mut cases: Vec<Case> = corpus
-        .iter()
-        .map(|c| {
-            (
-                c["name"].as_str().unwrap().to_string(),
-                c["content_type"].as_str().unwrap().to_string(),
-                c["body"].as_str().unwrap().as_bytes().to_vec(),
-                c["status"].as_u64().unwrap() as u16,
-                c.get("pointer").and_then(|p| p.as_str()).map(String::from),
-            )
-        })
-        .collect();
-    // Deeply nested but grammatical JSON of the wrong shape: 422 at the top…
-    let deep = format!("{}{}", "[".repeat(100_000), "]".repeat(100_000));
-    cases.push((
-        "deep-nesting".into(),
-        "application/json".into(),
-        deep.into_bytes(),
-        422,
-        None,
-    ));
-    // …and inside the model (its tag is looked for in the first element: 422 there too).
-    let deep = format!(
-        r#"{{"model":{}{}}}"#,
-        "[".repeat(100_000),
-        "]".repeat(100_000)
-    );
-    cases.push((
-        "deep-model".into(),
-        "application/json".into(),
-        deep.into_bytes(),
-        422,
-        None,
-    ));
-    // Deep objects: serde's recursion limit ends the parse (400), no stack overflow.
-    let deep = format!(
-        r#"{{"model":{}1{}}}"#,
-        r#"{"a":"#.repeat(100_000),
-        "}".repeat(100_000)
-    );
-    cases.push((
-        "deep-objects".into(),
-        "application/json".into(),
-        deep.into_bytes(),
-        400,
-        None,
-    ));
-    let huge = format!(r#"{{"schema_version":"{}"}}"#, "x".repeat(10 << 20));
-    cases.push((
-        "10MB-string".into(),
-        "application/json".into(),
-        huge.into_bytes(),
-        413,
-        None,
-    ));
-    let padded = format!("{}{}", " ".repeat(2 << 20), "{}");
-    cases.push((
-        "2MB-whitespace".into(),
-        "application/json".into(),
-        padded.into_bytes(),
-        413,
-        None,
-    ));
-
-    for (name, ct, body, status, pointer) in &cases {
-        for path in ["/v1/runs", "/v1/modes", "/v1/validate"] {
-            if *status == 413 {
+    let mut sent = std::collections::BTreeMap::new();
+    for case in hostile::cases() {
+        for path in hostile::ENDPOINTS {
+            let Some(c) = hostile::adapt(&case, path) else {
+                continue;
+            };
+            *sent.entry(path).or_insert(0) += 1;
+            let name = &c.name;
+            if c.status == 413 {
                 // The server answers before the body is in and closes: read it off the wire.
-                let (code, ctype) = raw_post(&s.base, path, body).await;
+                let (code, ctype) = raw_post(&s.base, path, &c.body).await;
                 assert_eq!(code, 413, "{name} on {path}");
                 assert_eq!(ctype, "application/problem+json", "{name} on {path}");
                 continue;
             }
-            let r = s.post_raw(path, ct, body.clone()).await;
-            assert_eq!(r.status().as_u16(), *status, "{name} on {path}");
+            let r = s.post_raw(path, &c.content_type, c.body.clone()).await;
+            assert_eq!(r.status().as_u16(), c.status, "{name} on {path}");
             let ctype = r.headers()[CONTENT_TYPE].to_str().unwrap().to_string();
             assert_eq!(ctype, "application/problem+json", "{name} on {path}");
             let p: Value = r.json().await.unwrap();
-            assert_eq!(p["status"].as_u64(), Some(*status as u64), "{name}");
+            assert_eq!(p["status"].as_u64(), Some(c.status as u64), "{name}");
             assert!(p["type"].is_string() && p["title"].is_string() && p["detail"].is_string());
-            if let Some(ptr) = pointer {
+            if let Some(ptr) = &c.pointer {
                 let errors = p["errors"].as_array().unwrap();
                 assert!(
                     errors
                         .iter()
-                        .any(|e| e["pointer"].as_str().unwrap().starts_with(ptr.as_str())),
-                    "{name}: no error at {ptr}: {p}"
+                        .any(|e| hostile::pointer_matches(e["pointer"].as_str().unwrap(), ptr)),
+                    "{name} on {path}: no error at {ptr}: {p}"
                 );
             }
         }
     }
+    // Every endpoint got its share, the measurement endpoint the model faults among them.
+    println!("hostile requests per endpoint: {sent:?}");
+    assert!(sent.values().all(|&n| n >= 30), "{sent:?}");
     let r = s
         .client
         .get(format!("{}/healthz", s.base))

@@ -258,11 +258,13 @@ fn shape_error(err: serde_path_to_error::Error<serde_json::Error>) -> InputError
             message: strip_position(&inner.to_string()),
         },
         Category::Data => {
-            let pointer = path_to_pointer(err.path());
-            InputError::Schema(vec![Violation::new(
-                pointer,
-                strip_position(&inner.to_string()),
-            )])
+            let mut pointer = path_to_pointer(err.path());
+            let detail = strip_position(&inner.to_string());
+            // serde names a missing field at its parent: point at the field itself.
+            if let Some(field) = missing_field(&detail) {
+                pointer = format!("{pointer}/{}", pointer_token(field));
+            }
+            InputError::Schema(vec![Violation::new(pointer, detail)])
         }
     }
 }
@@ -272,6 +274,14 @@ fn strip_position(msg: &str) -> String {
         Some(i) => msg[..i].to_string(),
         None => msg.to_string(),
     }
+}
+
+/// The field a serde "missing field `x`" message names.
+fn missing_field(detail: &str) -> Option<&str> {
+    detail
+        .strip_prefix("missing field `")
+        .and_then(|rest| rest.split_once('`'))
+        .map(|(field, _)| field)
 }
 
 /// serde_path_to_error's path (`model.members[2].mass_kg`) as an RFC 6901 pointer.
@@ -337,11 +347,16 @@ pub fn parse_json<T: serde::de::DeserializeOwned + JsonSchema + 'static>(
 /// serde buffers an internally tagged enum (`Model`, tagged by `kind`) before it
 /// deserializes the variant, so a shape error inside the model loses its path and points at
 /// `/model`. Deserialize the variant again on its own to recover the full pointer.
-fn refine_model_error(bytes: &[u8], err: InputError) -> InputError {
+pub(crate) fn refine_model_error(bytes: &[u8], err: InputError) -> InputError {
     let InputError::Schema(v) = &err else {
         return err;
     };
-    if v.len() != 1 || v[0].pointer != "/model" {
+    // "/model", or "/model/<field>" for a field missing from the buffered model.
+    let at = match missing_field(&v[0].detail) {
+        Some(f) => v[0].pointer.strip_suffix(&format!("/{}", pointer_token(f))),
+        None => Some(v[0].pointer.as_str()),
+    };
+    if v.len() != 1 || at != Some("/model") {
         return err;
     }
     let Ok(serde_json::Value::Object(mut doc)) = serde_json::from_slice(bytes) else {
@@ -363,7 +378,13 @@ fn refine_model_error(bytes: &[u8], err: InputError) -> InputError {
     };
     match path {
         Some((pointer, detail)) if !pointer.is_empty() => {
-            InputError::Schema(vec![Violation::new(format!("/model{pointer}"), detail)])
+            let field = missing_field(&detail)
+                .map(|f| format!("/{}", pointer_token(f)))
+                .unwrap_or_default();
+            InputError::Schema(vec![Violation::new(
+                format!("/model{pointer}{field}"),
+                detail,
+            )])
         }
         _ => err,
     }

@@ -1,6 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod hostile;
 pub mod machine;
 
 use excavator_dyn::events::{Event, SummaryEvent};
