@@ -121,8 +121,16 @@ fn static_reactions_and_chamber_gains_follow_from_the_geometry() {
     let r = reference(&model, &asm);
     let (near, far) = r.static_reactions();
     let s = &asm.statics;
-    assert!((s.near_track_n - near).abs() <= 1e-9 * near, "{} vs {near}", s.near_track_n);
-    assert!((s.far_track_n - far).abs() <= 1e-9 * near, "{} vs {far}", s.far_track_n);
+    assert!(
+        (s.near_track_n - near).abs() <= 1e-9 * near,
+        "{} vs {near}",
+        s.near_track_n
+    );
+    assert!(
+        (s.far_track_n - far).abs() <= 1e-9 * near,
+        "{} vs {far}",
+        s.far_track_n
+    );
     // Default machine: about 60 kN on the far track at rest (docs/model.md §9).
     assert!((59e3..61e3).contains(&far), "far track {far} N");
     let (k_o, b_o, a) = r.ground();
@@ -151,12 +159,24 @@ fn static_reactions_and_chamber_gains_follow_from_the_geometry() {
         let (head, rod) = (chamber("head"), chamber("rod"));
         assert_eq!((head.coordinate, rod.coordinate), (joint, joint));
         let p_scale = p_head.max(p_rod);
-        assert!((head.static_pressure_pa - p_head).abs() <= 1e-6 * p_scale, "{key} head");
-        assert!((rod.static_pressure_pa - p_rod).abs() <= 1e-6 * p_scale, "{key} rod");
+        assert!(
+            (head.static_pressure_pa - p_head).abs() <= 1e-6 * p_scale,
+            "{key} head"
+        );
+        assert!(
+            (rod.static_pressure_pa - p_rod).abs() <= 1e-6 * p_scale,
+            "{key} rod"
+        );
         // Δp = −E A1 Δc / V1 in the head, +E A2 Δc / V2 in the rod, Δc = i_c Δθ.
         let (g_head, g_rod) = (-r.e * a1 * ic / v1, r.e * a2 * ic / v2);
-        assert!((head.dp_per_rad - g_head).abs() <= 1e-6 * g_head.abs(), "{key} head gain");
-        assert!((rod.dp_per_rad - g_rod).abs() <= 1e-6 * g_rod.abs(), "{key} rod gain");
+        assert!(
+            (head.dp_per_rad - g_head).abs() <= 1e-6 * g_head.abs(),
+            "{key} head gain"
+        );
+        assert!(
+            (rod.dp_per_rad - g_rod).abs() <= 1e-6 * g_rod.abs(),
+            "{key} rod gain"
+        );
     }
 }
 
@@ -191,7 +211,10 @@ fn modes_of_the_default_machine() {
     for ((name, hz, zeta), (w_name, w_hz, w_zeta)) in under.iter().zip(want) {
         assert_eq!(*name, w_name, "{under:?}");
         assert!((hz - w_hz).abs() <= 5e-4, "{name}: {hz} Hz, want {w_hz}");
-        assert!((zeta - w_zeta).abs() <= 5e-5, "{name}: ζ = {zeta}, want {w_zeta}");
+        assert!(
+            (zeta - w_zeta).abs() <= 5e-5,
+            "{name}: ζ = {zeta}, want {w_zeta}"
+        );
     }
     // The other four are over-damped (the ground and the stiff oil columns).
     assert_eq!(complex.modes.len(), 8);
@@ -203,5 +226,9 @@ fn modes_of_the_default_machine() {
         .iter()
         .find(|m| sys.coordinates[m.dominant_coordinate] == "theta3")
         .expect("a boom mode");
-    assert!((boom.frequency_hz - 2.6799).abs() <= 5e-4, "{}", boom.frequency_hz);
+    assert!(
+        (boom.frequency_hz - 2.6799).abs() <= 5e-4,
+        "{}",
+        boom.frequency_hz
+    );
 }

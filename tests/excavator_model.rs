@@ -524,17 +524,36 @@ fn unknown_fields_are_rejected_with_their_pointer() {
 #[test]
 fn embedded_example_parses_and_is_fully_tagged() {
     let req = RunRequest::parse(examples::EXCAVATOR_16T_JSON.as_bytes()).expect("parses");
-    assert_eq!(req, examples::default_request(80.0));
-    assert_eq!(
-        examples::by_name("excavator-16t-90c"),
-        Some(examples::default_request(90.0))
-    );
-    assert!(examples::names()
-        .iter()
-        .all(|n| examples::by_name(n).is_some()));
     let Model::Excavator(m) = &req.model else {
         panic!("excavator")
     };
+    // The paper's case (Table 1), stated here and not read back from the file: 16 000 kg,
+    // pose 35°, 0°, −120°, E_ro = 5.5e8 N/m³, E_po = 0.005 s, oil at 80 °C; the machine's
+    // track gauge 1.99 m (Cat 315C); 10 s sampled every 5 ms.
+    let total: f64 = m.members.iter().map(|x| x.mass_kg).sum();
+    assert_eq!(total, 16_000.0);
+    assert_eq!(
+        (m.pose_deg.theta3, m.pose_deg.theta4, m.pose_deg.theta5),
+        (35.0, 0.0, -120.0)
+    );
+    assert_eq!(m.support.reaction_modulus_n_per_m3, Some(5.5e8));
+    assert_eq!(m.support.damping_modulus_s, Some(0.005));
+    assert_eq!(m.support.gauge_m, 1.99);
+    assert_eq!(m.oil.temperature_c, Some(80.0));
+    assert_eq!(
+        (req.sampling.t_end_s, req.sampling.interval_s),
+        (10.0, 0.005)
+    );
+    // The names list what by_name serves, and nothing else is served.
+    for n in examples::names() {
+        let ex = examples::by_name(n).unwrap_or_else(|| panic!("{n}"));
+        let Model::Excavator(x) = &ex.model else {
+            panic!("{n}: excavator")
+        };
+        let t = if n.ends_with("90c") { 90.0 } else { 80.0 };
+        assert_eq!(x.oil.temperature_c, Some(t), "{n}");
+    }
+    assert_eq!(examples::by_name("excavator-16t"), None);
     assert_eq!(
         req.initial.as_ref().map(|i| i.velocity.get("theta3")),
         Some(Some(&-2.0))

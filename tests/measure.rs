@@ -8,7 +8,9 @@ use common::*;
 use excavator_dyn::assembly::kinematics::Chain;
 use excavator_dyn::events::Event;
 use excavator_dyn::examples::default_request;
-use excavator_dyn::measure::{MeasureEvent, PreparedMeasurement, SensorGeometry, Series};
+use excavator_dyn::measure::{
+    theta0_from_c1, theta1_from_c1, MeasureEvent, PreparedMeasurement, SensorGeometry, Series,
+};
 use excavator_dyn::model::{DirectMethod, Limits, Model};
 use std::collections::BTreeMap;
 use std::ops::ControlFlow;
@@ -221,4 +223,38 @@ fn cli_measure_reads_csv_and_writes_the_contract() {
     for k in ["period_s", "damping_ratio", "damping_time_s", "peak"] {
         assert!(last["coordinates"]["theta3"].get(k).is_some(), "{last}");
     }
+}
+
+/// Eq. 20 against the rigid-body geometry it comes from (docs/model.md §8), not against its
+/// own formula: the undercarriage, a rigid footprint of length L, tilts by α about the end
+/// that stays on the ground — the end at −L/2 when the sensor's side rises (c1 ≥ 0), the end
+/// at +L/2 when it sinks (c1 ≤ 0). The sensor at a1 reads the height of the tilted
+/// footprint above its position, c1 = (a1 − x_pivot)·tan α; θ1 must come back as −α (the
+/// paper's sign, the same on both branches), and θ0 as the height of the centre,
+/// −x_pivot·tan α.
+#[test]
+fn eq20_inverts_the_tilt_of_a_rigid_footprint() {
+    let footprint = 3.16;
+    for a1 in [0.0, 0.5, -0.8] {
+        for alpha in [1e-4, 2e-3, 0.02] {
+            for (pivot, rises) in [(-footprint / 2.0, true), (footprint / 2.0, false)] {
+                let height = |x: f64| (x - pivot) * f64::tan(alpha);
+                let c1 = height(a1);
+                assert_eq!(c1 > 0.0, rises, "a1 {a1}, α {alpha}");
+                let theta1 = theta1_from_c1(c1, a1, footprint);
+                assert!(
+                    (theta1 + alpha).abs() <= 1e-12 * alpha,
+                    "a1 {a1}, α {alpha}, pivot {pivot}: θ1 = {theta1}"
+                );
+                let theta0 = theta0_from_c1(c1, theta1, a1);
+                let centre = height(0.0);
+                assert!(
+                    (theta0 - centre).abs() <= 1e-12 * centre.abs(),
+                    "a1 {a1}, α {alpha}, pivot {pivot}: θ0 = {theta0}, centre at {centre}"
+                );
+            }
+        }
+    }
+    // At rest both branches give 0.
+    assert_eq!(theta1_from_c1(0.0, 0.5, footprint), 0.0);
 }

@@ -470,6 +470,24 @@ async fn examples_are_listed_and_runnable_requests() {
             StatusCode::NO_CONTENT,
             "{href} validates"
         );
+        // And runs to its summary: every sample it promises, the machine's indicators.
+        let r = s.post("/v1/runs", &request, None).await;
+        assert_eq!(r.status(), StatusCode::OK, "{href} runs");
+        let events = ndjson(&r.text().await.unwrap());
+        let run = &events[0];
+        let last = events.last().unwrap();
+        assert_eq!(last["event"], "summary", "{href}: {last}");
+        let samples = events.iter().filter(|e| e["event"] == "sample").count();
+        assert_eq!(samples as u64, run["samples"].as_u64().unwrap(), "{href}");
+        assert_eq!(last["samples"], run["samples"]);
+        if request["model"]["kind"] == "excavator" {
+            assert!(last["stability"]["margin"].is_number(), "{href}: {last}");
+            assert_eq!(
+                last["pressures"].as_array().map(Vec::len),
+                Some(6),
+                "{href}"
+            );
+        }
     }
 }
 
@@ -573,38 +591,51 @@ async fn modes_streams_the_header_events_only() {
     }
 }
 
+/// Streaming, not gathering, shown by order and counts: the first chunk (the `run` event)
+/// is in the client's hands while the computation is still in flight and has streamed only
+/// a fraction of its 400 001 samples — it cannot run ahead of a reader that does not read
+/// (the bounded channel and the socket buffers hold a few thousand) — and reading on brings
+/// every sample, then the summary.
 #[tokio::test]
 async fn first_byte_arrives_long_before_the_end() {
     let s = start_default().await;
-    let started = Instant::now();
     let mut r = s
         .post("/v1/runs", &two_dof(200.0, 0.0005, "bdf"), None)
         .await;
     assert_eq!(r.status(), StatusCode::OK);
     let first = r.chunk().await.unwrap().expect("a first chunk");
-    let first_at = started.elapsed();
     assert!(first.starts_with(b"{\"event\":\"run\""));
-    let mut bytes = first.len();
-    let mut last = Vec::new();
+    assert_eq!(s.handle.runs_in_flight(), 1, "still computing");
+    // Not reading: the computation stalls once the buffers are full. Wait until the
+    // counter stops moving (a gathering server would have streamed everything by now).
+    let mut streamed = s.metric("excavator_dyn_samples_streamed_total").await;
+    loop {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let now = s.metric("excavator_dyn_samples_streamed_total").await;
+        if now == streamed {
+            break;
+        }
+        streamed = now;
+    }
+    assert_eq!(s.handle.runs_in_flight(), 1, "held by the reader");
+    assert!(
+        streamed < 0.5 * 400_001.0,
+        "{streamed} of 400 001 samples streamed before the client read on"
+    );
+    let mut lines = first.iter().filter(|&&b| b == b'\n').count();
+    let mut tail = first.to_vec();
     while let Some(c) = r.chunk().await.unwrap() {
-        bytes += c.len();
-        last.extend_from_slice(&c);
-        if last.len() > 8192 {
-            last.drain(..last.len() - 4096);
+        lines += c.iter().filter(|&&b| b == b'\n').count();
+        tail.extend_from_slice(&c);
+        if tail.len() > 8192 {
+            tail.drain(..tail.len() - 4096);
         }
     }
-    let total = started.elapsed();
-    let tail = String::from_utf8_lossy(&last);
-    assert!(tail.contains("\"event\":\"summary\""), "the run completes");
-    eprintln!(
-        "first byte after {:.3} s, stream of {bytes} bytes ended after {:.3} s",
-        first_at.as_secs_f64(),
-        total.as_secs_f64()
-    );
     assert!(
-        first_at.as_secs_f64() < 0.5 * total.as_secs_f64(),
-        "streaming, not gathering: first byte {first_at:?} vs total {total:?}"
+        String::from_utf8_lossy(&tail).contains("\"event\":\"summary\""),
+        "the run completes"
     );
+    assert_eq!(lines, 4 + 400_001 + 1);
 }
 
 /// Poll until `f` holds (the server's side of a disconnect is asynchronous).
@@ -843,8 +874,10 @@ async fn a_million_samples_stream_in_bounded_memory() {
         "{bytes} bytes in {:.2} s; server RSS {before} KiB before, {peak} KiB peak",
         elapsed.as_secs_f64()
     );
+    // Measured: +1.6 to +4.8 MiB. Keeping every sample (O(N)) adds about 35 MiB over
+    // these 10⁶ samples, buffering the NDJSON text far more: 8 MiB separates the two.
     assert!(
-        peak - before < 64 * 1024,
+        peak - before < 8 * 1024,
         "RSS grew by {} KiB while streaming",
         peak - before
     );

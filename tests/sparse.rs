@@ -174,30 +174,45 @@ fn a_300_dof_sparse_chain_runs_end_to_end() {
     assert!(diff / scale < 1e-6, "direct vs exact {:e}", diff / scale);
 }
 
+/// Where the time went, checked by what ran, not by how long it took: every stage that did
+/// work has a clock reading, a stage that did not run reads exactly 0, and the stages,
+/// being disjoint intervals inside the run, sum to no more than its wall time.
 #[test]
 fn timings_account_for_the_run() {
-    let (events, _) = run_json(TWO_DOF);
-    let s = summary(&events);
-    let t = &s.timings;
-    let stages = [
-        t.normal_modes_s,
-        t.complex_modes_s,
-        t.exact_setup_s,
-        t.exact_sampling_s,
-        t.classical_s,
-        t.direct_s,
-        t.indicators_s,
-        t.output_s,
-    ];
-    assert!(t.assembly_s >= 0.0);
-    assert!(stages.iter().all(|v| *v >= 0.0), "{t:?}");
-    assert!(t.direct_s > 0.0 && t.exact_sampling_s > 0.0, "{t:?}");
-    // The stages partition the run (less the few instructions between them).
-    let sum: f64 = stages.iter().sum();
-    assert!(
-        sum <= s.wall_time_s * 1.001 + 1e-6,
-        "{sum} > {}",
-        s.wall_time_s
-    );
-    assert!(sum >= 0.5 * s.wall_time_s, "{sum} ≪ {}", s.wall_time_s);
+    let direct = |method: &str| {
+        let mut req: serde_json::Value = serde_json::from_str(TWO_DOF).unwrap();
+        req["direct"] = serde_json::json!({ "method": method });
+        let (events, _) = run_json(&req.to_string());
+        summary(&events).clone()
+    };
+    for (method, ran) in [("bdf", true), ("none", false)] {
+        let s = direct(method);
+        let t = &s.timings;
+        let stages = [
+            ("normal_modes_s", t.normal_modes_s),
+            ("complex_modes_s", t.complex_modes_s),
+            ("exact_setup_s", t.exact_setup_s),
+            ("exact_sampling_s", t.exact_sampling_s),
+            ("classical_s", t.classical_s),
+            ("indicators_s", t.indicators_s),
+            ("output_s", t.output_s),
+        ];
+        for (name, v) in stages {
+            assert!(
+                v > 0.0,
+                "{method}: {name} = {v}: the stage ran but was not timed"
+            );
+        }
+        assert!(t.assembly_s > 0.0, "{t:?}");
+        assert_eq!(t.direct_s > 0.0, ran, "{method}: direct_s = {}", t.direct_s);
+        if !ran {
+            assert_eq!(t.direct_s, 0.0);
+        }
+        let sum: f64 = stages.iter().map(|(_, v)| v).sum::<f64>() + t.direct_s;
+        assert!(
+            sum <= s.wall_time_s * 1.001 + 1e-6,
+            "{method}: stages {sum} s > wall time {} s",
+            s.wall_time_s
+        );
+    }
 }

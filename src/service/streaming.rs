@@ -453,6 +453,13 @@ mod tests {
         )
     }
 
+    /// Samples of the synthetic job that a test expects to be stopped early. Finite, so that
+    /// a broken cancellation makes the job run to its end in about a second and the test
+    /// fail on the outcome, rather than hang while the runtime waits for an endless job.
+    /// Not reachable otherwise: the job blocks on the full channel (4 batches of 64) until
+    /// the body is read or dropped.
+    const ENDLESS: usize = 2_000_000;
+
     async fn wait_idle(metrics: &Metrics) -> bool {
         let until = Instant::now() + Duration::from_secs(5);
         while metrics.runs_in_flight() != 0 && Instant::now() < until {
@@ -466,7 +473,7 @@ mod tests {
         let metrics = Arc::new(Metrics::default());
         let control = Control::unlimited();
         let (_tx, abort) = watch::channel(false);
-        let events = start(&metrics, control.clone(), usize::MAX);
+        let events = start(&metrics, control.clone(), ENDLESS);
         let encoder = Encoder::new(Format::Ndjson, vec!["x".into()], false);
         let mut body = Box::pin(body_stream(
             events,
@@ -477,7 +484,15 @@ mod tests {
         assert!(body.next().await.is_some());
         drop(body);
         assert!(wait_idle(&metrics).await, "the computation kept running");
-        assert!(metrics.render().contains("outcome=\"cancelled\"} 1"));
+        let text = metrics.render();
+        assert!(text.contains("outcome=\"cancelled\"} 1"), "{text}");
+        // Stopped where the reader left: at most the first chunk and the full channel.
+        let streamed: f64 = text
+            .lines()
+            .find_map(|l| l.strip_prefix("excavator_dyn_samples_streamed_total "))
+            .and_then(|v| v.parse().ok())
+            .expect("the samples counter");
+        assert!(streamed <= 6.0 * 64.0, "{streamed} samples streamed");
     }
 
     #[tokio::test]
@@ -485,7 +500,7 @@ mod tests {
         let metrics = Arc::new(Metrics::default());
         let control = Control::unlimited();
         let (tx, abort) = watch::channel(false);
-        let events = start(&metrics, control.clone(), usize::MAX);
+        let events = start(&metrics, control.clone(), ENDLESS);
         let encoder = Encoder::new(Format::Ndjson, vec!["x".into()], false);
         let body = body_stream(
             events,

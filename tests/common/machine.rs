@@ -89,10 +89,7 @@ impl<'a> Machine<'a> {
 
     /// Mass centre of member i, in the plane.
     pub fn centre(&self, pose: &Pose, i: usize) -> V2 {
-        add(
-            pose.joint[i],
-            turn(pose.phi[i], self.model.members[i].t_m),
-        )
+        add(pose.joint[i], turn(pose.phi[i], self.model.members[i].t_m))
     }
 
     /// X of the slew axis (through O2).
@@ -109,7 +106,9 @@ impl<'a> Machine<'a> {
     pub fn length(&self, i: usize, q: &[f64; 6]) -> f64 {
         let pose = self.pose(q);
         match &self.cylinder(i).attachment {
-            Attachment::Pins { base, rod } => norm(sub(Self::at(&pose, rod), Self::at(&pose, base))),
+            Attachment::Pins { base, rod } => {
+                norm(sub(Self::at(&pose, rod), Self::at(&pose, base)))
+            }
             Attachment::FourBar(fb) => {
                 // Triangle G-J-K: the angle at G from the law of cosines, J on the given side.
                 let g = Self::at(&pose, &fb.guide_pivot);
@@ -196,7 +195,9 @@ impl<'a> Machine<'a> {
     /// Slew stiffness 2 d² E / V and damping (eq. 12, second line).
     pub fn slew(&self) -> (f64, f64) {
         let s = &self.model.slew;
-        let d = s.displacement_m3_per_rad.expect("platform displacement given");
+        let d = s
+            .displacement_m3_per_rad
+            .expect("platform displacement given");
         (
             2.0 * d * d * self.e / s.duct_volume_m3,
             s.damping_nms_per_rad.expect("slew damping given"),
@@ -223,7 +224,8 @@ impl<'a> Machine<'a> {
         let at = |s: f64| -> [f64; 6] { std::array::from_fn(|j| s * v[j]) };
         let mut t = 0.0;
         for (i, member) in self.model.members.iter().enumerate() {
-            let velocity: [f64; 3] = std::array::from_fn(|k| rate(|s| self.centre_3d(&at(s), i)[k]));
+            let velocity: [f64; 3] =
+                std::array::from_fn(|k| rate(|s| self.centre_3d(&at(s), i)[k]));
             let omega_y = rate(|s| self.pose(&at(s)).phi[i]);
             let speed2: f64 = velocity.iter().map(|x| x * x).sum();
             t += 0.5 * member.mass_kg * speed2 + 0.5 * member.j_y_kg_m2 * omega_y * omega_y;
