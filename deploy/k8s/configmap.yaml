@@ -32,3 +32,7 @@ data:
   # terminationGracePeriodSeconds (35) must exceed its preStop sleep (5) + this + 3 s, or
   # the kubelet kills runs the drain is still finishing (ci/validate-deploy.sh checks).
   EXCAVATOR_DYN_DRAIN_TIMEOUT_S: "20"
+  # The grace during which /readyz fails but everything is still served: the preStop
+  # sleep (5 s) already gives the endpoints that time, so none here (a stop's total stays
+  # 5 + 0 + 20 + the stall timeout and 2 s for final events, within 35 s).
+  EXCAVATOR_DYN_DRAIN_GRACE_S: "0"

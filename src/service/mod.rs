@@ -183,6 +183,7 @@ pub async fn spawn(config: Config) -> std::io::Result<(SocketAddr, ServerHandle)
             tracing::info!(
                 runs_in_flight = st.metrics.runs_in_flight(),
                 connections = st.connections.len(),
+                drain_timeout_s = st.config.drain_timeout.as_secs_f64(),
                 "draining: no new connections, runs in flight go on"
             );
             st.shutdown.drain();

@@ -177,10 +177,20 @@ async fn serve_connection(tcp: TcpStream, app: Router, state: &Arc<AppState>, co
     };
     let service = {
         let conn = Arc::clone(conn);
+        let state = Arc::clone(state);
         hyper::service::service_fn(move |req: hyper::Request<Incoming>| {
             let guard = BusyGuard::new(&conn);
             let app = app.clone();
+            let shed = shed(&state, &req);
             async move {
+                if let Some(response) = shed {
+                    return Ok(response.map(|b| {
+                        Body::new(Guarded {
+                            inner: b,
+                            _guard: guard,
+                        })
+                    }));
+                }
                 let response = app.oneshot(req.map(Body::new)).await?;
                 Ok::<_, Infallible>(response.map(|b| {
                     Body::new(Guarded {
@@ -215,6 +225,47 @@ async fn serve_connection(tcp: TcpStream, app: Router, state: &Arc<AppState>, co
             tracing::debug!("connection ended: {e}");
         }
     }
+}
+
+/// The routes that take a run permit.
+const PERMIT_ROUTES: [&str; 4] = ["/v1/runs", "/v1/modes", "/v1/sweeps", "/v1/measurements"];
+
+/// Under overload, most requests are refused: the refusal must cost next to nothing, or
+/// answering them takes the CPU from the runs. When no run permit is free, a POST to a
+/// route that needs one gets its 503 here, before the router and its layers (request id,
+/// trace, CORS, body, parsing): counted in /metrics, logged at debug only. Not when API
+/// keys or CORS origins are configured (the refusal must then carry what those layers
+/// add), nor while draining (that 503 says `shutdown`).
+fn shed(state: &AppState, req: &hyper::Request<Incoming>) -> Option<axum::response::Response> {
+    if req.method() != hyper::Method::POST
+        || state.permits.available_permits() > 0
+        || !PERMIT_ROUTES.contains(&req.uri().path())
+        || !state.config.api_keys.is_empty()
+        || !state.config.cors_origins.is_empty()
+        || state.shutdown.is_draining()
+    {
+        return None;
+    }
+    state.metrics.rejected_for_capacity();
+    state.metrics.request(req.uri().path(), 503);
+    tracing::debug!(path = %req.uri().path(), "shed: every run permit is taken");
+    let mut response =
+        axum::response::IntoResponse::into_response(super::error::ApiError::AtCapacity {
+            max_concurrent_runs: state.config.max_concurrent_runs,
+        });
+    let id = req
+        .headers()
+        .get(super::routes::REQUEST_ID)
+        .filter(|v| super::routes::is_safe_request_id(v.as_bytes()))
+        .cloned()
+        .unwrap_or_else(|| {
+            static NEXT: AtomicU64 = AtomicU64::new(0);
+            let n = NEXT.fetch_add(1, Ordering::Relaxed);
+            hyper::header::HeaderValue::from_str(&format!("shed-{n:016x}"))
+                .unwrap_or(hyper::header::HeaderValue::from_static("shed"))
+        });
+    response.headers_mut().insert(super::routes::REQUEST_ID, id);
+    Some(response)
 }
 
 /// Counts a request in flight on its connection until its response body is dropped.
