@@ -199,7 +199,7 @@ pub struct ClassicalSummary {
     pub max_rel_diff: f64,
 }
 
-/// Dynamic stability (excavator, MODEL.md §6).
+/// Dynamic stability (excavator, docs/model.md §6).
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct StabilitySummary {
     pub far_track_static_n: f64,

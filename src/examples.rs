@@ -1,4 +1,4 @@
-//! The embedded machines: the 16 t tracked excavator of DEFAULT-MACHINE.md in the paper's
+//! The embedded machines: the 16 t tracked excavator of docs/model.md §9 in the paper's
 //! pose, at 80 °C and 90 °C. The data file `api/examples/excavator-16t.json` is the source of
 //! truth (every number tagged [PUB]/[DER]/[EST]/[CAL] in its `provenance` map); a user can
 //! copy and edit it.

@@ -1,4 +1,4 @@
-//! Measured runs (paper §4.2, Table 2, eq. 20; MODEL.md §8): the sensor channels of an
+//! Measured runs (paper §4.2, Table 2, eq. 20; docs/model.md §8): the sensor channels of an
 //! instrumented machine turned back into generalized coordinates, with the same
 //! indicators as a simulation so the two can be laid side by side.
 //!
@@ -82,7 +82,7 @@ pub fn theta1_from_c1(c1: f64, a1: f64, footprint: f64) -> f64 {
     }
 }
 
-/// θ0 = c1 + a1·tan θ1 (rigid-body geometry of the undercarriage, MODEL.md §8).
+/// θ0 = c1 + a1·tan θ1 (rigid-body geometry of the undercarriage, docs/model.md §8).
 pub fn theta0_from_c1(c1: f64, theta1: f64, a1: f64) -> f64 {
     c1 + a1 * theta1.tan()
 }

@@ -1,4 +1,4 @@
-//! The excavator model against independent references: the paper's and DEFAULT-MACHINE.md's
+//! The excavator model against independent references: the paper's and docs/model.md §9's
 //! numbers, published spec-sheet figures, finite differences of the nonlinear kinematics,
 //! and the validation rules with their pointers.
 
@@ -99,7 +99,7 @@ fn slew_block_is_decoupled() {
 fn ground_springs_and_dampers_follow_eqs_11_and_14() {
     let m = default_model(80.0);
     let (sys, asm) = build(&m);
-    // k_o = E_ro · A1 = 5.5e8 · 3.16 · 0.5 = 8.69e8 N/m, b_o = 2 k_o E_po (DEFAULT-MACHINE §2).
+    // k_o = E_ro · A1 = 5.5e8 · 3.16 · 0.5 = 8.69e8 N/m, b_o = 2 k_o E_po (docs/model.md §9.2).
     let (k_o, b_o, a) = (8.69e8, 8.69e6, 0.995);
     assert!(rel(asm.ground.k_o_n_per_m, k_o) < 1e-12);
     assert!(rel(asm.ground.b_o_ns_per_m, b_o) < 1e-12);
@@ -183,7 +183,7 @@ fn transmission_functions_and_jacobians_match_finite_differences() {
 #[test]
 fn cylinder_lengths_at_the_pose() {
     let (_, asm) = build(&default_model(80.0));
-    // DEFAULT-MACHINE.md §2 check values, ±1 mm.
+    // docs/model.md §9.2 check values, ±1 mm.
     for (name, want) in [("c3", 2.654), ("c4", 1.981), ("c5", 2.109)] {
         let got = derived(&asm, name);
         assert!((got - want).abs() <= 1e-3, "{name} = {got}, want {want}");
@@ -200,7 +200,7 @@ fn static_holding_pressures_are_near_10_mpa() {
             .unwrap_or_else(|| panic!("chamber {name}"))
             .clone()
     };
-    // DEFAULT-MACHINE.md §2: near 10 MPa, boom head side and stick rod side; far below relief.
+    // docs/model.md §9.2: near 10 MPa, boom head side and stick rod side; far below relief.
     for name in ["boom head", "stick rod"] {
         let pa = p(name).static_pressure_pa;
         assert!((7e6..13e6).contains(&pa), "{name}: {pa} Pa");
@@ -208,7 +208,7 @@ fn static_holding_pressures_are_near_10_mpa() {
     assert_eq!(p("boom rod").static_pressure_pa, 0.0);
     assert_eq!(p("stick head").static_pressure_pa, 0.0);
     // Raising the boom (θ3 > 0) extends C3 (i_c3 > 0): the head chamber expands, pressure
-    // falls; Δp/Δθ = −E A1 i_c / V1 (MODEL.md §6).
+    // falls; Δp/Δθ = −E A1 i_c / V1 (docs/model.md §6).
     let m = default_model(80.0);
     let cyl = &m.cylinders.boom;
     let v1 = cyl.head_area_m2() * (derived(&asm, "c3") - cyl.c_min_m) + cyl.dead_volume_head_m3;
@@ -234,7 +234,7 @@ fn static_reactions_balance_the_weight() {
 #[test]
 fn working_range_matches_the_spec_sheet() {
     let wr = working_range(&default_model(80.0), 1.0).expect("range");
-    // Cat 315C, 2.6 m stick (DEFAULT-MACHINE.md §1, §6): within 5 %.
+    // Cat 315C, 2.6 m stick (docs/model.md §9.1, §9.6): within 5 %.
     assert!(
         rel(wr.reach_at_ground_m, 8.74) < 0.05,
         "reach {}",
@@ -250,7 +250,7 @@ fn working_range_matches_the_spec_sheet() {
         "height {}",
         wr.cutting_height_m
     );
-    // The joint ranges the strokes allow (DEFAULT-MACHINE.md §6: about −51.5…54.5° boom,
+    // The joint ranges the strokes allow (docs/model.md §9.6: about −51.5…54.5° boom,
     // −114…2° stick): within 2°.
     let [boom, stick, _] = wr.joint_ranges_deg;
     assert!(
@@ -283,7 +283,7 @@ fn lift_chart_matches_the_spec_sheet() {
             p.rated_load_kg
         );
     }
-    // At the track centreline the chart comes out 27-32 % low (DEFAULT-MACHINE.md §6).
+    // At the track centreline the chart comes out 27-32 % low (docs/model.md §9.6).
     let centre = LiftChartSettings {
         tipping_line_x_m: Some(0.995),
         ..LiftChartSettings::default()
@@ -298,7 +298,7 @@ fn lift_chart_matches_the_spec_sheet() {
 
 #[test]
 fn oil_properties_at_80_and_90_c() {
-    // DEFAULT-MACHINE.md §2: η = 0.0093 / 0.0071 Pa s (VG46, Walther), E_u = paper Table 1.
+    // docs/model.md §9.2: η = 0.0093 / 0.0071 Pa s (VG46, Walther), E_u = paper Table 1.
     for (t, eta, e) in [(80.0, 0.0093, 1.4e9), (90.0, 0.0071, 1.2e9)] {
         let oil = Oil::graded(OilGrade::Vg46, t)
             .resolve("/model/oil")
@@ -628,7 +628,7 @@ fn alternative_inputs_give_the_same_physics() {
     m.support.reaction_modulus_n_per_m3 = None;
     m.support.soil = Some(excavator_dyn::model::excavator::Soil::MediumDenseSand);
     assert!(rel(build(&m).1.ground.k_o_n_per_m, 44.8e6 * 1.58) < 1e-12);
-    // Both tracks' footprint doubles the ground stiffness (DEFAULT-MACHINE.md §5.2).
+    // Both tracks' footprint doubles the ground stiffness (docs/model.md §9.5.2).
     let mut m = base.clone();
     m.support.footprint = excavator_dyn::model::excavator::Footprint::BothTracks;
     assert!(
@@ -637,7 +637,7 @@ fn alternative_inputs_give_the_same_physics() {
             2.0 * asm0.ground.k_o_n_per_m
         ) < 1e-12
     );
-    // A radial reading of eq. 16's gap gives about 8× the damping (DEFAULT-MACHINE.md §3).
+    // A radial reading of eq. 16's gap gives about 8× the damping (docs/model.md §9.5.3).
     let mut m = base.clone();
     m.cylinders.boom.clearance_reading = excavator_dyn::model::excavator::ClearanceReading::Radial;
     let ratio = derived(&build(&m).1, "b_c3") / derived(&asm0, "b_c3");

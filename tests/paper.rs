@@ -1,4 +1,4 @@
-//! The paper's findings on the default machine (MODEL.md §9; Janošević et al. 2018, §4.1)
+//! The paper's findings on the default machine (docs/model.md §9; Janošević et al. 2018, §4.1)
 //! and the cross-check of every direct method against the exact modal solution.
 
 mod common;
@@ -86,8 +86,8 @@ fn default_machine_is_damped_at_both_temperatures() {
     }
 }
 
-/// MODEL.md §9.3 asks that the far track not lift off. With the paper's disturbance
-/// (θ̇3 = −2 rad/s) it does in this linear model: stopping a manipulator with ~1.3·10⁵ N·m·s
+/// docs/model.md §9.7: with the paper's disturbance (θ̇3 = −2 rad/s) the far track lifts off
+/// in this linear model: stopping a manipulator with ~1.3·10⁵ N·m·s
 /// of angular momentum in a quarter of the 0.37 s boom period takes a ground moment of
 /// ~2 MN·m, while the far track carries 60 kN statically. What this test holds instead: the
 /// lift-off flag agrees with the margin, and — the response being linear in the initial

@@ -44,7 +44,7 @@ prop_compose! {
     fn machines()(
         mass_scale in prop::array::uniform5(0.7f64..1.3),
         inertia_scale in 0.5f64..2.0,
-        // Inside the default's joint ranges (DEFAULT-MACHINE.md §6), away from the ends.
+        // Inside the default's joint ranges (docs/model.md §9.6), away from the ends.
         boom in 0.0f64..50.0,
         stick in -20.0f64..-1.0,
         bucket in -150.0f64..-90.0,

@@ -371,7 +371,7 @@ fn direct_methods_match_exact_within_their_tolerance() {
         (DirectMethod::Bdf, 1e-10, 1e-12, 1e-6),
         (DirectMethod::TrBdf2, 1e-10, 1e-12, 1e-6),
         (DirectMethod::Esdirk34, 1e-10, 1e-12, 1e-6),
-        // rtol 1e-8 (the default): the cross-check criterion of MODEL.md §7 is 1e-5.
+        // rtol 1e-8 (the default): the cross-check criterion of docs/model.md §7 is 1e-5.
         (DirectMethod::Bdf, 1e-8, 1e-10, 1e-5),
     ] {
         let started = std::time::Instant::now();

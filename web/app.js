@@ -789,7 +789,7 @@ function drawTables(runs) {
       el(
         "table",
         { id: "stability-table" },
-        el("caption", { text: "Dynamic stability (MODEL.md §6) and the direct cross-check" }),
+        el("caption", { text: "Dynamic stability (docs/model.md §6) and the direct cross-check" }),
         el("thead", {}, el("tr", {}, th("Quantity"), ...runs.map((r, k) => runHeader(r, k)))),
         el(
           "tbody",

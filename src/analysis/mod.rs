@@ -1,10 +1,10 @@
-//! Stage 3: modes of the linear system (MODEL.md §7).
+//! Stage 3: modes of the linear system (docs/model.md §7).
 //!
 //! - [`normal_modes`]: undamped normal modes from K φ = ω² M φ. The symmetric-definite
 //!   pencil is reduced by Cholesky (M = L Lᵀ) to the standard symmetric problem
 //!   L⁻¹ K L⁻ᵀ w = ω² w and solved by faer's `self_adjoint_eigen`; φ = L⁻ᵀ w is then
 //!   mass-normalized by construction. (faer's QZ `generalized_eigen` is avoided on purpose:
-//!   see NUMERICS-NOTES.md.)
+//!   see docs/model.md §7.6.)
 //! - [`complex_modes`]: eigenvalues and eigenvectors of the first-order state matrix
 //!   A = [[0, I], [-M⁻¹K, -M⁻¹F]] by faer's real non-symmetric `Mat::eigen`. M⁻¹ is never
 //!   formed: M⁻¹K and M⁻¹F come from Cholesky solves.

@@ -270,7 +270,7 @@ pub fn assemble(
         "M22",
         m22,
         "kg·m²",
-        "MODEL.md §2: Σ_{i≥2} (J_iz + m_i ρ_i²)".into(),
+        "docs/model.md §2: Σ_{i≥2} (J_iz + m_i ρ_i²)".into(),
     );
 
     // Ground (eqs. 11, 14).
@@ -627,7 +627,7 @@ pub fn assemble(
                 .all(|x| x[(2, j)] == 0.0 && x[(j, 2)] == 0.0)
     });
     if decoupled {
-        notes.push("theta2 (slew) is decoupled from the in-plane coordinates: M, F, K are block-diagonal {theta2} ⊕ the rest (MODEL.md §2)".into());
+        notes.push("theta2 (slew) is decoupled from the in-plane coordinates: M, F, K are block-diagonal {theta2} ⊕ the rest (docs/model.md §2)".into());
     }
     let mut coordinates: Vec<String> = COORDINATES.iter().map(|s| s.to_string()).collect();
     if winkler {

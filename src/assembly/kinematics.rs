@@ -6,10 +6,10 @@
 //! Frames: global X-Z, origin at the L1 mass centre at rest; s_0 = (0, θ0). Absolute
 //! in-plane angles φ1 = φ2 = θ1, φ3 = φ2 + θ3o + θ3, φ4 = φ3 + θ4o + θ4, φ5 = φ4 + θ5o + θ5;
 //! R(φ)(x, z) = (x cos φ − z sin φ, x sin φ + z cos φ). The slew θ2 does not move anything
-//! in the plane (to first order it is decoupled, MODEL.md §2).
+//! in the plane (to first order it is decoupled, docs/model.md §2).
 //!
 //! Beside the linearization, the same chain gives the machine's published checks
-//! (DEFAULT-MACHINE.md §6): the joint ranges the strokes allow, the working range and the
+//! (docs/model.md §9.6): the joint ranges the strokes allow, the working range and the
 //! over-side lift chart.
 
 use crate::model::excavator::{Attachment, ExcavatorModel, LinkSide, Payload};
@@ -381,7 +381,7 @@ impl Chain {
     }
 }
 
-/// Working range of the manipulator (DEFAULT-MACHINE.md §6), distances from the slew axis,
+/// Working range of the manipulator (docs/model.md §9.6), distances from the slew axis,
 /// heights from the ground.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorkingRange {
@@ -447,7 +447,7 @@ pub fn working_range(model: &ExcavatorModel, step_deg: f64) -> Option<WorkingRan
     })
 }
 
-/// How the lift chart is computed (DEFAULT-MACHINE.md §6, SAE J1097 / ISO 10567).
+/// How the lift chart is computed (docs/model.md §9.6, SAE J1097 / ISO 10567).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiftChartSettings {
     /// The curled bucket's mass centre relative to O5, global (x outward, z up) [m].

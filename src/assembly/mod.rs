@@ -1,4 +1,4 @@
-//! Stage 2: from a validated model to the linear system M, F, K (MODEL.md §2-6), plus what
+//! Stage 2: from a validated model to the linear system M, F, K (docs/model.md §2-6), plus what
 //! the indicators need later (static reactions, ground springs, chamber pressure gains).
 
 pub mod excavator;
@@ -41,7 +41,7 @@ pub struct ExcavatorAssembly {
     pub total_mass_kg: f64,
     /// The derived table: every intermediate quantity with unit and source.
     pub derived: Vec<Derived>,
-    /// Static track reactions and the static stability ratio (MODEL.md §6).
+    /// Static track reactions and the static stability ratio (docs/model.md §6).
     pub statics: StaticReactions,
     /// The ground springs and dampers under the tracks.
     pub ground: GroundSprings,
@@ -65,7 +65,7 @@ pub struct Derived {
     pub source: String,
 }
 
-/// Static equilibrium (MODEL.md §6).
+/// Static equilibrium (docs/model.md §6).
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct StaticReactions {
     /// Total weight W [N].
@@ -120,7 +120,7 @@ pub struct Chamber {
     pub relief_pa: f64,
 }
 
-/// Oil properties of the run (MODEL.md §5).
+/// Oil properties of the run (docs/model.md §5).
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct OilProperties {
     /// Effective bulk modulus E_u [Pa].

@@ -1,4 +1,4 @@
-//! The excavator description (MODEL.md §1-6): members L1…L5 (eq. 1), actuators (eq. 2),
+//! The excavator description (docs/model.md §1-6): members L1…L5 (eq. 1), actuators (eq. 2),
 //! support base (eqs. 11, 14), oil (Table 1), pose and the readings the paper leaves open.
 //!
 //! SI units throughout, angles in degrees; every field name carries its unit. Points are
@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// An excavator of the paper's layout, analysed with the manipulator plane perpendicular to
-/// the tracks (the critical position, MODEL.md §1).
+/// the tracks (the critical position, docs/model.md §1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ExcavatorModel {
@@ -33,7 +33,7 @@ pub struct ExcavatorModel {
     /// A load in the bucket; none when omitted (the paper's unloading position).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub payload: Option<Payload>,
-    /// Which kinetic-energy form to use (DEFAULT-MACHINE.md §5.1); default `rigid_body`.
+    /// Which kinetic-energy form to use (docs/model.md §9.5.1); default `rigid_body`.
     #[serde(default)]
     pub kinetic_energy: KineticEnergyForm,
     /// Which terms the linearization at rest keeps (docs/model.md §10); default `paper`.
@@ -105,7 +105,7 @@ pub struct Cylinder {
     /// n_c: cylinders acting in parallel (default 1).
     #[serde(default = "one")]
     pub count: u32,
-    /// Mass of one cylinder [kg], lumped half at each attachment point (MODEL.md §2).
+    /// Mass of one cylinder [kg], lumped half at each attachment point (docs/model.md §2).
     /// Default 0: the member masses already contain the cylinders.
     #[serde(default)]
     pub mass_kg: f64,
@@ -117,7 +117,7 @@ pub struct Cylinder {
     pub piston_length_m: f64,
     /// Diametral clearance D − d between piston and bore [m] (eq. 16).
     pub clearance_m: f64,
-    /// How eq. 16's gap term (D − d) is read (DEFAULT-MACHINE.md §5.3); default diametral.
+    /// How eq. 16's gap term (D − d) is read (docs/model.md §9.5.3); default diametral.
     #[serde(default)]
     pub clearance_reading: ClearanceReading,
     /// Where the cylinder acts: pins, a four-bar linkage, or a given moment arm.
@@ -292,7 +292,7 @@ pub struct SupportBase {
     /// b_o under one track [N·s/m], given directly.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub b_o_ns_per_m: Option<f64>,
-    /// What eq. 11's A1 is (DEFAULT-MACHINE.md §5.2); default `per_track`.
+    /// What eq. 11's A1 is (docs/model.md §9.5.2); default `per_track`.
     #[serde(default)]
     pub footprint: Footprint,
     /// X of the tipping line [m]; default the near track's outer edge, a + shoe/2.
@@ -427,7 +427,7 @@ impl Pose {
     }
 }
 
-/// A load carried by the bucket (MODEL.md §2: the model states which form it uses).
+/// A load carried by the bucket (docs/model.md §2: the model states which form it uses).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Payload {
@@ -443,7 +443,7 @@ pub enum Payload {
     },
 }
 
-/// Eq. 6 writes rotational kinetic energy with joint rates; MODEL.md §2 uses absolute rates.
+/// Eq. 6 writes rotational kinetic energy with joint rates; docs/model.md §2 uses absolute rates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum KineticEnergyForm {

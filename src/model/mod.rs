@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Model {
-    /// A hydraulic excavator of the paper's layout (MODEL.md §1-6).
+    /// A hydraulic excavator of the paper's layout (docs/model.md §1-6).
     Excavator(Box<ExcavatorModel>),
     /// M, F, K given directly, for any linear system and for services that already have them.
     Matrices(Box<MatricesModel>),

@@ -1,4 +1,4 @@
-//! Oil properties from grade and temperature (MODEL.md §5, paper Table 1).
+//! Oil properties from grade and temperature (docs/model.md §5, paper Table 1).
 //!
 //! The oil sets the two numbers the actuators need: the effective bulk modulus E_u (eq. 12)
 //! and the dynamic viscosity η (eq. 16). A model gives them directly, or an ISO VG grade
@@ -14,7 +14,7 @@ use crate::error::{Checker, Violation};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-/// Density at 15 °C [kg/m³] of the mineral oil (DEFAULT-MACHINE.md §2).
+/// Density at 15 °C [kg/m³] of the mineral oil (docs/model.md §9.2).
 pub const DENSITY_15C_KG_M3: f64 = 875.0;
 /// Linear thermal expansion coefficient of the density [1/K].
 pub const DENSITY_EXPANSION_PER_K: f64 = 6.5e-4;

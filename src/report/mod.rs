@@ -1,5 +1,5 @@
 //! Stage 5: indicators, accumulated sample by sample so that a run of any length streams
-//! in constant memory (MODEL.md §6-7): peak, RMS, dominant period, damping time, the
+//! in constant memory (docs/model.md §6-7): peak, RMS, dominant period, damping time, the
 //! cross-check, the far-track reaction and stability margin, chamber pressures, the instant
 //! the linear solution leaves its range, and the acceptance verdict.
 
@@ -250,7 +250,7 @@ impl Indicators {
         }
     }
 
-    /// Track reactions (near, far) at a state [q, q̇] (MODEL.md §6):
+    /// Track reactions (near, far) at a state [q, q̇] (docs/model.md §6):
     /// R±(t) = R±,static − k_o (θ0 ± a θ1) − b_o (θ̇0 ± a θ̇1).
     fn reactions(m: &MachineIndicators, state: &[f64]) -> (f64, f64) {
         let n = state.len() / 2;

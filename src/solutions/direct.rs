@@ -1,5 +1,5 @@
 //! Direct integration of M q̈ + F q̇ + K q = 0 at the requested output times: the
-//! cross-check of the exact modal solution (MODEL.md §7).
+//! cross-check of the exact modal solution (docs/model.md §7).
 //!
 //! The problem ("a linear second-order system") and the methods are kept apart:
 //! - [`first_order`]: the mass-matrix first-order form y = [q, q̇],

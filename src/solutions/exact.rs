@@ -1,5 +1,5 @@
 //! Exact solution y(t) = Σ c_j v_j e^{λ_j t}, or e^{A t} y0 when the basis is ill-conditioned
-//! (MODEL.md §7, "exact modal solution"). This is the reference the direct methods are
+//! (docs/model.md §7, "exact modal solution"). This is the reference the direct methods are
 //! checked against, so both evaluations are exact up to rounding: no time stepping error.
 
 use super::SolveError;

@@ -4,7 +4,7 @@
 //! Backend: dense `NalgebraMat` + `NalgebraLU` (partial pivoting) for small or dense
 //! systems; `FaerSparseMat` + `FaerSparseLU` when the system is large and sparse. diffsol's
 //! dense `FaerLU` is deliberately not used: it pivots fully and is ~10× slower per
-//! factorization at n = 2000 (NUMERICS-NOTES.md).
+//! factorization at n = 2000 (docs/model.md §7.6).
 
 use super::first_order::FirstOrderForm;
 use super::{DirectStats, SampleFn, SampleSink};
