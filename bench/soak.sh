@@ -10,7 +10,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${SOAK_SECONDS:-180}
 slack=${SOAK_RSS_SLACK_KIB:-8192}
-bin=${EXCAVATOR_DYN_BIN:-target/release/excavator-dyn}
+bin=${EXCAVATOR_DYN_BIN:-${CARGO_TARGET_DIR:-target}/release/excavator-dyn}
 command -v wrk >/dev/null || { echo "soak: needs wrk (apt-get install wrk)" >&2; exit 2; }
 [ -x "$bin" ] || cargo build --release --locked --bin excavator-dyn
 [ -f bench/default-request.json ] || "$bin" example > bench/default-request.json

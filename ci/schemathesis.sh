@@ -19,9 +19,14 @@ if ! command -v schemathesis >/dev/null 2>&1; then
 fi
 
 # Use the binary .ci/run's one release build made; build it only when it is missing.
-bin=${EXCAVATOR_DYN_BIN:-target/release/excavator-dyn}
+bin=${EXCAVATOR_DYN_BIN:-${CARGO_TARGET_DIR:-target}/release/excavator-dyn}
 [ -x "$bin" ] || cargo build --release --locked --bin excavator-dyn
 
+# Schemathesis keeps a cache (.schemathesis/) in its working directory: run it from a
+# scratch directory so that CI leaves the tree as it found it.
+root=$PWD
+bin=$(cd "$(dirname "$bin")" && pwd)/$(basename "$bin")
+work=$(mktemp -d)
 log=$(mktemp)
 "$bin" serve --addr 127.0.0.1:0 --log-format json \
     --max-samples 20000 --max-wall-time-s 5 --max-concurrent-runs 4 2>"$log" &
@@ -30,6 +35,7 @@ cleanup() {
     kill -TERM "$pid" 2>/dev/null || true
     wait "$pid" 2>/dev/null || true
     rm -f "$log"
+    rm -rf "$work"
 }
 trap cleanup EXIT
 
@@ -43,7 +49,8 @@ done
 [ -n "$port" ] || { cat "$log" >&2; echo "no listening line in the server log" >&2; exit 1; }
 echo "server on port $port"
 
-schemathesis run api/openapi.json \
+cd "$work"
+schemathesis run "$root/api/openapi.json" \
     --url "http://127.0.0.1:$port" \
     --checks not_a_server_error,response_schema_conformance \
     --max-examples "$MAX_EXAMPLES" \

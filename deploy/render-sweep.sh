@@ -3,7 +3,7 @@
 # request, with the default machine's request (`excavator-dyn example`) as its base, so the
 # ConfigMap never holds a hand-copied machine that drifts from the embedded one.
 #
-#   deploy/render-sweep.sh                      # uses target/release/excavator-dyn
+#   deploy/render-sweep.sh                      # uses ${CARGO_TARGET_DIR:-target}/release/excavator-dyn
 #   EXCAVATOR_DYN_BIN=/path/to/excavator-dyn deploy/render-sweep.sh
 #   deploy/render-sweep.sh --check              # exit 1 if the file is not what it would write
 #
@@ -12,7 +12,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-bin="${EXCAVATOR_DYN_BIN:-target/release/excavator-dyn}"
+bin="${EXCAVATOR_DYN_BIN:-${CARGO_TARGET_DIR:-target}/release/excavator-dyn}"
 out=deploy/k8s/sweep-configmap.yaml
 check=0
 if [[ "${1:-}" == "--check" ]]; then check=1; fi
