@@ -4,9 +4,10 @@
 //!
 //! The helpers' tests always run and fail without node. The browser test needs
 //! `/usr/bin/chromium` and `tests/e2e/node_modules` (`bash ci/install-test-tools.sh`
-//! installs both); without them it prints why and passes on a developer's machine, but
+//! installs both); without them it says why on stderr and passes on a developer's machine, but
 //! fails wherever `CI` is set (as every CI service sets it) or `EXCAVATOR_DYN_REQUIRE_TOOLS=1`.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -86,7 +87,12 @@ fn web_page_in_headless_chromium() {
             !tools_required(),
             "CI (or EXCAVATOR_DYN_REQUIRE_TOOLS) is set but {why}; run `bash ci/install-test-tools.sh`"
         );
-        println!("skipped: {why}; run `bash ci/install-test-tools.sh` to enable this test");
+        // Loudly: io::stderr() is not captured by the test harness (only the print macros
+        // are), so a skip shows on the terminal instead of reading as a silent `ok`.
+        let _ = writeln!(
+            std::io::stderr(),
+            "\nSKIPPED web_page_in_headless_chromium: {why}; run `bash ci/install-test-tools.sh` to enable it\n"
+        );
         return;
     }
     node_test(
