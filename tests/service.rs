@@ -2,7 +2,7 @@
 //! `service::spawn`, or the built binary for signals and memory), a real HTTP client.
 
 use excavator_dyn::model::Limits;
-use excavator_dyn::service::{self, openapi, Config, ServerHandle};
+use excavator_dyn::service::{self, openapi, reference, Config, ServerHandle};
 use reqwest::header::{ACCEPT, AUTHORIZATION, CONTENT_TYPE};
 use reqwest::{Client, Response, StatusCode};
 use serde_json::{json, Value};
@@ -248,18 +248,45 @@ async fn openapi_document_describes_every_route() {
 
 /// `api/openapi.json` and `api/request.schema.json` are generated from the Rust types;
 /// this fails when the committed copies are stale.
+fn pretty(value: &Value) -> String {
+    serde_json::to_string_pretty(value).unwrap() + "\n"
+}
+
+/// The examples at the end of docs/request.md are requests the service accepts.
+#[test]
+fn request_reference_examples_are_valid_requests() {
+    let base = serde_json::to_value(excavator_dyn::examples::default_request(80.0)).unwrap();
+    for (what, json, fragment) in reference::EXAMPLES {
+        let mut value: Value = serde_json::from_str(json).expect(what);
+        if fragment {
+            let mut whole = base.clone();
+            for (k, v) in value.as_object().unwrap() {
+                whole[k] = v.clone();
+            }
+            value = whole;
+        }
+        let bytes = serde_json::to_vec(&value).unwrap();
+        if let Err(e) = excavator_dyn::pipeline::prepare_bytes(&bytes, &Limits::default()) {
+            panic!("{what}: {e:?}");
+        }
+    }
+}
+
 #[test]
 fn committed_api_documents_are_current() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let update = std::env::var_os("UPDATE_API").is_some();
-    for (path, value) in [
+    for (path, text) in [
         (
             "api/openapi.json",
-            openapi::document(&Config::default().published()),
+            pretty(&openapi::document(&Config::default().published())),
         ),
-        ("api/request.schema.json", openapi::request_schema()),
+        (
+            "api/request.schema.json",
+            pretty(&openapi::request_schema()),
+        ),
+        ("docs/request.md", reference::request_reference()),
     ] {
-        let text = serde_json::to_string_pretty(&value).unwrap() + "\n";
         let file = root.join(path);
         if update {
             std::fs::write(&file, &text).unwrap();

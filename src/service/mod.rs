@@ -9,7 +9,8 @@
 //! - `media`: `Accept` and `Content-Type`;
 //! - [`error`]: the one error type, as `application/problem+json`;
 //! - `metrics`, `auth`: Prometheus counters, API keys;
-//! - [`openapi`]: the OpenAPI 3.1 document generated from the Rust types.
+//! - [`openapi`]: the OpenAPI 3.1 document generated from the Rust types;
+//! - [`reference`]: `docs/request.md`, the request reference generated from the same schema.
 //!
 //! Invariants: validation ends before a response starts (bad input gets a status code,
 //! never a half stream); a computation holds a permit for its whole life and there are
@@ -24,6 +25,7 @@ mod handlers;
 mod media;
 mod metrics;
 pub mod openapi;
+pub mod reference;
 mod routes;
 mod server;
 mod streaming;
@@ -208,8 +210,11 @@ fn init_tracing(format: LogFormat) {
     use tracing_subscriber::EnvFilter;
     let filter =
         EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,diffsol=warn"));
+    // Colour only for a person at a terminal: a log file or a collector gets plain text.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        .with_ansi(ansi)
         .with_writer(std::io::stderr);
     let _ = match format {
         LogFormat::Json => builder

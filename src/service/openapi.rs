@@ -96,40 +96,44 @@ fn ok_json(description: &str, schema: Value) -> Value {
     })
 }
 
-/// The event stream in the media types offered (`csv` for runs only).
+/// The event stream in the media types offered (`csv` for runs only). What each media type
+/// carries is said in the response's description: OpenAPI 3.1's Media Type Object has no
+/// `description` of its own.
 fn stream_response(event_ref: &Value, csv: bool) -> Value {
     let mut content = json!({
-        NDJSON: {
-            "schema": event_ref,
-            "description": "One event per line (the default, also for `*/*` or no Accept)."
-        },
-        SSE: {
-            "schema": { "type": "string" },
-            "description": "Server-sent events: `event: <name>` and `data: <event JSON>` per event."
-        },
+        NDJSON: { "schema": event_ref },
+        SSE: { "schema": { "type": "string" } },
         JSON: {
             "schema": {
                 "type": "object",
                 "required": ["events"],
                 "properties": { "events": { "type": "array", "items": event_ref } }
-            },
-            "description": "The whole stream as one document."
+            }
         }
     });
+    let mut media = String::from(
+        "\n\nMedia types: `application/x-ndjson`, one event per line (the default, also for \
+         `*/*` or no Accept); `text/event-stream`, server-sent events, `event: <name>` and \
+         `data: <event JSON>` per event; `application/json`, the whole stream as one document \
+         `{\"events\": [...]}`",
+    );
     if csv {
-        content[CSV] = json!({
-            "schema": { "type": "string" },
-            "description": "The samples: header `t,exact.<coordinate>…,direct.<coordinate>…` \
-                (direct columns only when a direct method runs), one row per sample. A run that \
-                fails part-way ends the body abnormally (no final chunk); use NDJSON to read the \
-                error event."
-        });
+        content[CSV] = json!({ "schema": { "type": "string" } });
+        media.push_str(
+            "; `text/csv`, the samples: header `t,exact.<coordinate>…,direct.<coordinate>…` \
+             (direct columns only when a direct method runs), one row per sample. A run that \
+             fails part-way ends the CSV body abnormally (no final chunk); use NDJSON to read \
+             the error event",
+        );
     }
+    media.push('.');
     json!({
-        "description": "The event stream: `run`, `system`, `modes`, `static`, then (runs only) \
+        "description": String::from(
+            "The event stream: `run`, `system`, `modes`, `static`, then (runs only) \
             one `sample` per output time and the `summary`; a failure part-way ends it with an \
             `error` event (kinds: `integrator`, `step-limit`, `non-finite`, `wall-time`, \
             `analysis`, `shutdown`, `internal`). Each event is sent as soon as it is computed.",
+        ) + &media,
         "headers": { "x-request-id": { "$ref": "#/components/headers/RequestId" } },
         "content": content
     })
