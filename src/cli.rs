@@ -23,6 +23,25 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// `measure --help`: the channels and their units (paper Table 2).
+const MEASURE_HELP: &str = "\
+Reconstruct the generalized coordinates from a measured run (paper §4.2, docs/model.md §8) and \
+report their indicators; NDJSON `measurement`, `sample` × N, `summary` on stdout.
+
+Input: CSV with a header row of channel names and time first (lines starting with # are \
+comments), or JSON {\"t\": [...], \"c1\": [...], ...}. Any subset of the channels; units:
+  t              time [s], first column, increasing
+  c1             vertical displacement of the undercarriage at the sensor [m]
+  c2             platform (slew) angle [rad]
+  c3, c4, c5     boom, stick, bucket cylinder length, pin to pin [m]
+  p21, p22       slew motor line pressures [MPa]
+  p31 … p52      cylinder chamber pressures [MPa]: pi1 head side, pi2 rod side
+                 (i = 3 boom, 4 stick, 5 bucket)
+
+θ1 by eq. 20 (with --sensor-a1 and --footprint-length), θ0 = c1 + a1·tan θ1, θ2 = c2, \
+θ3…θ5 by inverting the machine's cylinder length functions. A synthetic example with its \
+format: api/examples/measured-run-synthetic.csv.";
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Serve the HTTP API (default machine at GET /v1/examples).
@@ -52,11 +71,16 @@ pub enum Command {
         /// Worker threads (default: the number of CPUs).
         #[arg(long)]
         jobs: Option<usize>,
+        /// Write the `case` lines in index order. Without it they come as the cases finish,
+        /// which with several workers is not index order (each line carries its `index`).
+        #[arg(long)]
+        ordered: bool,
     },
     /// Reconstruct θ from a measured run (paper §4.2): CSV (header row, time first) or a JSON
     /// series {"t": [...], "c1": [...], ...}; NDJSON `measurement`, `sample` × N, `summary`.
+    #[command(long_about = MEASURE_HELP)]
     Measure {
-        /// Measurement file (.csv or .json), or - for standard input.
+        /// Measurement file (.csv or .json), or - for standard input; channel units above.
         file: String,
         /// The machine: a run request or an excavator model JSON (default: the embedded one).
         #[arg(long)]
@@ -128,6 +152,23 @@ fn ndjson_writer<T: serde::Serialize>() -> impl FnMut(&T) -> ControlFlow<()> {
             ControlFlow::Break(())
         }
     }
+}
+
+/// A progress bar for the cases of a sweep on stderr (cases done, elapsed, ETA), drawn only
+/// when stderr is a terminal: a redirected stderr, a pipe or a CI log gets nothing.
+fn sweep_progress(cases: usize) -> indicatif::ProgressBar {
+    use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::with_draw_target(Some(cases as u64), ProgressDrawTarget::stderr());
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix} [{bar:30}] {pos}/{len} cases, {elapsed} elapsed, ETA {eta}",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix("sweep");
+    bar
 }
 
 fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
@@ -223,7 +264,12 @@ pub fn main_with(cli: Cli) -> ExitCode {
             Ok(_) => ExitCode::SUCCESS,
             Err(code) => code,
         },
-        Command::Sweep { file, shard, jobs } => {
+        Command::Sweep {
+            file,
+            shard,
+            jobs,
+            ordered,
+        } => {
             let bytes = match read_input(&file) {
                 Ok(b) => b,
                 Err(e) => {
@@ -244,13 +290,24 @@ pub fn main_with(cli: Cli) -> ExitCode {
             let mut failed = false;
             let mut verdict_failed = false;
             let mut write = ndjson_writer();
-            let outcome = sweep.run(workers, &control, &mut |ev| {
-                if let crate::sweep::SweepEvent::SweepSummary(s) = &ev {
-                    failed = s.failed > 0;
-                    verdict_failed = s.verdict_failed > 0;
+            let progress = sweep_progress(sweep.case_count());
+            let mut sink = |ev: crate::sweep::SweepEvent| {
+                match &ev {
+                    crate::sweep::SweepEvent::SweepSummary(s) => {
+                        failed = s.failed > 0;
+                        verdict_failed = s.verdict_failed > 0;
+                    }
+                    crate::sweep::SweepEvent::Case(_) => progress.inc(1),
+                    _ => {}
                 }
                 write(&ev)
-            });
+            };
+            let outcome = if ordered {
+                sweep.run_ordered(workers, &control, &mut sink)
+            } else {
+                sweep.run(workers, &control, &mut sink)
+            };
+            progress.finish_and_clear();
             match outcome {
                 Outcome::Completed { .. } if failed => ExitCode::from(1),
                 Outcome::Completed { .. } if verdict_failed => ExitCode::from(3),

@@ -113,7 +113,7 @@ impl Checker {
             );
             false
         } else {
-            self.push(pointer, format!("must be positive, got {v}"));
+            self.push(pointer, format!("must be positive, got {}", echo(v)));
             false
         }
     }
@@ -126,7 +126,7 @@ impl Checker {
         if v >= 0.0 {
             true
         } else {
-            self.push(pointer, format!("must not be negative, got {v}"));
+            self.push(pointer, format!("must not be negative, got {}", echo(v)));
             false
         }
     }
@@ -144,7 +144,73 @@ impl Checker {
     }
 }
 
+/// A computed number for a person: four significant digits, plain between 10⁻⁴ and 10⁶,
+/// otherwise as mantissa and exponent (`-1.0`, `0.005`, `1.235e-7`, `3.4e12`).
+pub fn human(x: f64) -> String {
+    if !x.is_finite() {
+        return x.to_string();
+    }
+    if x == 0.0 {
+        return "0.0".into();
+    }
+    let a = x.abs();
+    if (1e-4..1e6).contains(&a) {
+        let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
+        let s = format!("{x:.decimals$}");
+        let t = if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            &s
+        };
+        if t.contains('.') {
+            t.to_string()
+        } else {
+            format!("{t}.0")
+        }
+    } else {
+        let s = format!("{x:.3e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        let m = if m.contains('.') {
+            m.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            m
+        };
+        format!("{m}e{e}")
+    }
+}
+
+/// A number a request gave, echoed exactly but never as hundreds of digits: as written
+/// between 10⁻⁴ and 10⁶, otherwise in exponent form (`1e-15`, `-1e300`).
+pub fn echo(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() || (1e-4..1e6).contains(&x.abs()) {
+        x.to_string()
+    } else {
+        format!("{x:e}")
+    }
+}
+
 /// Escape one reference token for a JSON pointer (RFC 6901 §3: `~` → `~0`, `/` → `~1`).
 pub fn pointer_token(token: &str) -> String {
     token.replace('~', "~0").replace('/', "~1")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{echo, human};
+
+    #[test]
+    fn numbers_for_people() {
+        assert_eq!(human(-1.0), "-1.0");
+        assert_eq!(human(-1.000000000000002), "-1.0");
+        assert_eq!(human(0.005), "0.005");
+        assert_eq!(human(1234.5678), "1235.0");
+        assert_eq!(human(2.345678e-7), "2.346e-7");
+        assert_eq!(human(3.4e12), "3.4e12");
+        assert_eq!(human(1e12), "1e12");
+        assert_eq!(human(0.0), "0.0");
+        assert_eq!(echo(-3.0), "-3");
+        assert_eq!(echo(0.01), "0.01");
+        assert_eq!(echo(1e-15), "1e-15");
+        assert_eq!(echo(-1e300), "-1e300");
+    }
 }

@@ -175,8 +175,13 @@ pub struct CoordinateSummary {
     /// Dominant period from zero crossings before the damping time [s]; null when q does
     /// not oscillate.
     pub period_s: Option<f64>,
-    /// Last time |q| exceeds the threshold fraction of its peak [s].
-    pub damping_time_s: f64,
+    /// Last time |q| exceeds the threshold fraction of its peak [s] (docs/model.md §7.5);
+    /// null when q still exceeds it at the end of the run (`not_damped_within_run`): the
+    /// damping time is then longer than the run, and unknown.
+    pub damping_time_s: Option<f64>,
+    /// q still exceeds the threshold fraction of its peak at the last sample: not damped
+    /// within the run (a longer `t_end_s` tells how long it takes).
+    pub not_damped_within_run: bool,
     /// Max |direct − exact| / max |exact| (null without a direct method).
     pub crosscheck_rel_diff: Option<f64>,
     /// Max |classical modal − exact| / max |exact|.

@@ -36,7 +36,8 @@ pub struct MeasurementRequest {
     /// The series: `{"t": [...], "c1": [...], ...}`, or give `csv`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub series: Option<BTreeMap<String, Vec<f64>>>,
-    /// CSV text: a header row of channel names, time [s] in the first column.
+    /// CSV text: a header row of channel names, time [s] in the first column; lines starting
+    /// with `#` are comments. Units: `c1` m, `c2` rad, `c3`…`c5` m, `p21`…`p52` MPa.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub csv: Option<String>,
     /// Also simulate the same machine and pose (paper's disturbance) and give the ratios.
@@ -152,9 +153,12 @@ fn violation(pointer: String, detail: impl Into<String>) -> InputError {
 }
 
 /// Parse CSV text: header of names, time first, numbers (the pointer of a bad cell is
-/// `/csv/<data row, 0-based>/<column name>`).
+/// `/csv/<data row, 0-based>/<column name>`). Lines starting with `#` are comments (a
+/// record's provenance, units), and blank lines are skipped; neither counts as a row.
 pub fn parse_csv(text: &str) -> Result<Series, InputError> {
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
     let header: Vec<String> = lines
         .next()
         .ok_or_else(|| violation("/csv".into(), "is empty: a header row is needed"))?
@@ -353,6 +357,7 @@ impl PreparedMeasurement {
             }
         };
         model.validate("/model").map_err(InputError::Invalid)?;
+        crate::assembly::kinematics::check_pose(&model, "/model").map_err(InputError::Invalid)?;
         let footprint = match sensor.footprint_length_m {
             Some(l) => l,
             None => model.support.bearing_length_m.ok_or_else(|| {
@@ -612,11 +617,8 @@ fn compare(
         if let (Some(a), Some(b)) = (m.period_s, s.period_s) {
             r.insert("period_s".to_string(), a / b);
         }
-        if s.damping_time_s > 0.0 {
-            r.insert(
-                "damping_time_s".to_string(),
-                m.damping_time_s / s.damping_time_s,
-            );
+        if let Some(sd) = s.damping_time_s.filter(|d| *d > 0.0) {
+            r.insert("damping_time_s".to_string(), m.damping_time_s / sd);
         }
         if s.peak > 0.0 {
             r.insert("peak".to_string(), m.peak / s.peak);
@@ -691,6 +693,9 @@ mod tests {
         assert_eq!(e.violations()[0].pointer, "/csv/c9");
         let e = parse_csv("t,c1\n0,1\n0,1\n").unwrap_err();
         assert!(e.violations()[0].detail.contains("time must increase"));
+        // Comment lines are neither the header nor a row: the bad cell is still row 1.
+        let e = parse_csv("# synthetic\nt,c3\n# units: s, m\n0,2.6\n0.01,x\n").unwrap_err();
+        assert_eq!(e.violations()[0].pointer, "/csv/1/c3");
     }
 
     #[test]

@@ -500,9 +500,39 @@ fn run_case(
 impl PreparedSweep {
     /// Run the cases on `workers` threads, emitting each case as it finishes, then the
     /// summary. A `Break` from the sink cancels the remaining cases.
+    /// The number of cases this sweep (or shard) runs.
+    pub fn case_count(&self) -> usize {
+        self.indices.len()
+    }
+
+    /// Run every case on `workers` threads. `case` events are passed on as the cases finish,
+    /// so their order depends on the cases' run times (each carries its `index`); see
+    /// [`PreparedSweep::run_ordered`] for index order.
     pub fn run(
         &self,
         workers: usize,
+        control: &Control,
+        sink: &mut dyn FnMut(SweepEvent) -> ControlFlow<()>,
+    ) -> Outcome {
+        self.run_with(workers, false, control, sink)
+    }
+
+    /// As [`PreparedSweep::run`], with the `case` events in index order: a case that finishes
+    /// early waits for the ones before it (at most the cases in flight are held back, a few
+    /// summaries per worker).
+    pub fn run_ordered(
+        &self,
+        workers: usize,
+        control: &Control,
+        sink: &mut dyn FnMut(SweepEvent) -> ControlFlow<()>,
+    ) -> Outcome {
+        self.run_with(workers, true, control, sink)
+    }
+
+    fn run_with(
+        &self,
+        workers: usize,
+        ordered: bool,
         control: &Control,
         sink: &mut dyn FnMut(SweepEvent) -> ControlFlow<()>,
     ) -> Outcome {
@@ -510,7 +540,7 @@ impl PreparedSweep {
             return Outcome::Cancelled;
         }
         let next = AtomicUsize::new(0);
-        let (tx, rx) = mpsc::sync_channel::<SweepEvent>(workers.max(1) * 2);
+        let (tx, rx) = mpsc::sync_channel::<(usize, SweepEvent)>(workers.max(1) * 2);
         let mut acc = SweepSummary::default();
         let mut cancelled = false;
         std::thread::scope(|scope| {
@@ -538,17 +568,33 @@ impl PreparedSweep {
                                 .join("; "),
                         }),
                     };
-                    if tx.send(event).is_err() {
+                    if tx.send((i, event)).is_err() {
                         break;
                     }
                 });
             }
             drop(tx);
-            for ev in rx {
+            // Positions in `self.indices` that arrived before their turn (ordered only).
+            let mut waiting = BTreeMap::new();
+            let mut turn = 0;
+            for (i, ev) in rx {
                 accumulate(&mut acc, &ev);
-                if !cancelled && sink(ev).is_break() {
-                    cancelled = true;
-                    control.cancel.store(true, Ordering::Relaxed);
+                let ready = if ordered {
+                    waiting.insert(i, ev);
+                    let mut ready = Vec::new();
+                    while let Some(ev) = waiting.remove(&turn) {
+                        ready.push(ev);
+                        turn += 1;
+                    }
+                    ready
+                } else {
+                    vec![ev]
+                };
+                for ev in ready {
+                    if !cancelled && sink(ev).is_break() {
+                        cancelled = true;
+                        control.cancel.store(true, Ordering::Relaxed);
+                    }
                 }
             }
         });
@@ -573,7 +619,9 @@ fn accumulate(acc: &mut SweepSummary, ev: &SweepEvent) {
                 if let Some(p) = cs.period_s {
                     MinMax::add(&mut r.period_s, p);
                 }
-                MinMax::add(&mut r.damping_time_s, cs.damping_time_s);
+                if let Some(d) = cs.damping_time_s {
+                    MinMax::add(&mut r.damping_time_s, d);
+                }
             }
             if let Some(st) = &s.stability {
                 MinMax::add(&mut acc.stability_margin, st.margin);

@@ -99,7 +99,7 @@ fn synthetic_measurement_recovers_period_and_damping_time() {
         let s = &syn.simulated[name];
         let (pm, ps) = (m.period_s.expect("oscillates"), s.period_s.unwrap());
         assert!((pm / ps - 1.0).abs() < 0.05, "{name}: period {pm} vs {ps}");
-        let (dm, ds) = (m.damping_time_s, s.damping_time_s);
+        let (dm, ds) = (m.damping_time_s, s.damping_time_s.expect("damped"));
         assert!(
             (dm / ds - 1.0).abs() < 0.05,
             "{name}: damping time {dm} vs {ds}"

@@ -34,7 +34,7 @@ fn crosscheck(s: &SummaryEvent) -> f64 {
 fn damping_time_is_about_four_seconds_at_80c() {
     let events = default_run(80.0, DirectMethod::None, 1e-8);
     let s = summary(&events);
-    let dt = |c: &str| s.coordinates[c].damping_time_s;
+    let dt = |c: &str| s.coordinates[c].damping_time_s.expect("damped within 10 s");
     for c in ["theta0", "theta1", "theta3", "theta4"] {
         // Paper §4.1: "approximately the same and it amounts to 4 s".
         assert!(

@@ -206,9 +206,10 @@ fn criteria_verdict_lists_each_criterion() {
     assert_eq!(v.criteria.len(), 2);
     let by = |n: &str| v.criteria.iter().find(|c| c.name == n).unwrap();
     assert!(by("max_crosscheck_rel_diff").passed);
-    // ζ ≈ 0.03 at ~1 Hz decays over several seconds: 0.5 s cannot pass.
+    // ζ ≈ 0.03 at ~1 Hz decays over several seconds: 0.5 s cannot pass. Within this 5 s
+    // run it is not damped at all, so there is no damping time to report (null).
     assert!(!by("max_damping_time_s").passed);
-    assert!(by("max_damping_time_s").value.unwrap() > 0.5);
+    assert_eq!(by("max_damping_time_s").value, None);
 }
 
 fn cli(args: &[&str], stdin: &str) -> (i32, String, String) {
@@ -334,4 +335,51 @@ fn cli_run_that_fails_mid_stream_exits_one() {
         "{t_fail}"
     );
     assert!(times.iter().all(|&t| t <= t_fail));
+}
+
+/// A run too short for the oscillation to decay: no damping time, flagged, and a
+/// `max_damping_time_s` criterion fails whatever its limit (the time is not known).
+#[test]
+fn a_coordinate_still_oscillating_at_the_end_is_not_damped_within_the_run() {
+    // ζ ≈ 0.03: after 5 s x1 still swings at about half its peak.
+    let short = TWO_DOF.replace(
+        r#""sampling""#,
+        r#""criteria": {"max_damping_time_s": 1000}, "sampling""#,
+    );
+    let (events, outcome) = run_json(&short);
+    let s = summary(&events);
+    let x1 = &s.coordinates["x1"];
+    assert!(x1.not_damped_within_run, "{x1:?}");
+    assert_eq!(x1.damping_time_s, None);
+    assert_eq!(
+        outcome,
+        Outcome::Completed {
+            verdict: Some(false)
+        }
+    );
+    let v = s.verdict.as_ref().expect("criteria given");
+    assert_eq!(v.criteria[0].name, "max_damping_time_s");
+    assert_eq!(v.criteria[0].value, None);
+    assert!(!v.criteria[0].passed);
+    // Over 60 s the same system decays below 5 % of its peak: a time, no flag.
+    let long = TWO_DOF.replace(r#""t_end_s": 5"#, r#""t_end_s": 60"#);
+    let (events, _) = run_json(&long);
+    let x1 = &summary(&events).coordinates["x1"];
+    assert!(!x1.not_damped_within_run);
+    assert!(
+        x1.damping_time_s.is_some_and(|t| t > 5.0 && t < 60.0),
+        "{x1:?}"
+    );
+}
+
+/// The first sample is the initial state itself: exactly zero where it is zero.
+#[test]
+fn the_first_exact_sample_is_the_initial_state() {
+    let (events, _) = run_json(TWO_DOF);
+    let Some(Event::Sample(first)) = events.get(4) else {
+        panic!("no first sample")
+    };
+    assert_eq!(first.t, 0.0);
+    // q = (0.01, 0), q̇ = 0: x2 exactly 0, not round-off of the modal sum.
+    assert_eq!(first.exact, vec![0.01, 0.0]);
 }

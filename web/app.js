@@ -851,7 +851,7 @@ function drawTables(runs) {
                 td(fmt(s.peak_time_s)),
                 td(`${fmt(s.rms * scale)} ${unit}`),
                 td(fmt(s.period_s)),
-                td(fmt(s.damping_time_s, 3)),
+                td(s.not_damped_within_run ? "not damped within the run" : fmt(s.damping_time_s, 3)),
                 td(fmt(s.crosscheck_rel_diff, 3)),
               ];
             }),

@@ -7,7 +7,7 @@
 
 use super::kinematics::{Chain, G, P};
 use super::{Chamber, Derived, ExcavatorAssembly, GroundSprings, OilProperties, StaticReactions};
-use crate::error::Violation;
+use crate::error::{human, Violation};
 use crate::model::excavator::{
     Attachment, ClearanceReading, Cylinder, ExcavatorModel, Footprint, GroundLaw,
     KineticEnergyForm, LinearizationForm,
@@ -170,8 +170,8 @@ fn check_assembled(sys: &LinearSystem, at: &str) -> Result<(), Vec<Violation>> {
     if !(lo > 0.0 && hi / lo <= MAX_MASS_CONDITION) {
         let why = if lo > 0.0 {
             format!(
-                "its condition number {:.3e} exceeds {MAX_MASS_CONDITION:e}",
-                hi / lo
+                "its condition number {} exceeds {MAX_MASS_CONDITION:e}",
+                human(hi / lo)
             )
         } else {
             "it is not positive definite".to_string()
@@ -179,7 +179,9 @@ fn check_assembled(sys: &LinearSystem, at: &str) -> Result<(), Vec<Violation>> {
         return Err(vec![Violation::new(
             at,
             format!(
-                "the assembled mass matrix M has eigenvalues {lo:.3e} … {hi:.3e}: {why}; a mass, inertia or mass-centre offset is out of any physical scale"
+                "the assembled mass matrix M has eigenvalues {} … {}: {why}; a mass, inertia or mass-centre offset is out of any physical scale",
+                human(lo),
+                human(hi)
             ),
         )]);
     }
@@ -192,6 +194,7 @@ pub fn assemble(
     at: &str,
 ) -> Result<(LinearSystem, ExcavatorAssembly), Vec<Violation>> {
     model.validate(at)?;
+    super::kinematics::check_pose(model, at)?;
     let oil = model.oil.resolve(&format!("{at}/oil"))?;
     let (e, eta) = (oil.bulk_modulus_pa, oil.viscosity_pa_s);
     let chain = Chain::new(model);
@@ -286,7 +289,9 @@ pub fn assemble(
                     (
                         soil.reaction_modulus_n_per_m3(),
                         format!(
-                            "E_ro mid-range of {soil:?} ({lo:.3e}-{hi:.3e} N/m³, Bowles Table 9-1)"
+                            "E_ro mid-range of {soil:?} ({}-{} N/m³, Bowles Table 9-1)",
+                            human(lo),
+                            human(hi)
                         ),
                     )
                 }
@@ -617,7 +622,8 @@ pub fn assemble(
     let k_min = k.clone().symmetric_eigenvalues().min();
     if k_min < 0.0 {
         notes.push(format!(
-            "K is indefinite (smallest eigenvalue {k_min:.4e}): the pose is statically unstable, gravity's negative stiffness outweighs the springs"
+            "K is indefinite (smallest eigenvalue {}): the pose is statically unstable, gravity's negative stiffness outweighs the springs",
+            human(k_min)
         ));
     }
     let decoupled = (0..n_dofs).all(|j| {

@@ -12,6 +12,7 @@
 //! (docs/model.md §9.6): the joint ranges the strokes allow, the working range and the
 //! over-side lift chart.
 
+use crate::error::{Checker, Violation};
 use crate::model::excavator::{Attachment, ExcavatorModel, LinkSide, Payload};
 use num_dual::DualNum;
 
@@ -552,4 +553,66 @@ pub fn lift_chart_point(
         stick_deg: (phi4 - phi3).to_degrees(),
         within_strokes,
     })
+}
+
+/// The geometry of a validated model at its pose: each cylinder's length within its stroke,
+/// the bucket linkage closed, and oil in both chambers (eq. 12). It lives beside the
+/// kinematics that computes it; `at` is the model's pointer (`/model`). Call it after
+/// [`ExcavatorModel::validate`], which checks that every number it uses is finite.
+pub fn check_pose(model: &ExcavatorModel, at: &str) -> Result<(), Vec<Violation>> {
+    let mut checker = Checker::default();
+    let c = &mut checker;
+    let chain = Chain::new(model);
+    let q = [0.0; 6];
+    let angles = ["theta3", "theta4", "theta5"];
+    for (i, (key, cyl)) in model.cylinders.iter().into_iter().enumerate() {
+        let p = format!("{at}/cylinders/{key}");
+        match chain.cylinder_length(i, &q) {
+            None => {
+                let detail = match &cyl.attachment {
+                    Attachment::FourBar(fb) => {
+                        let d = chain.linkage_span(i, &q).unwrap_or(f64::NAN);
+                        format!(
+                            "the linkage cannot close at the pose ({} = {}°): |GK| = {d:.4} m but the links give {:.4} … {:.4} m",
+                            angles[i],
+                            [model.pose_deg.theta3, model.pose_deg.theta4, model.pose_deg.theta5][i],
+                            (fb.guide_link_m - fb.connecting_link_m).abs(),
+                            fb.guide_link_m + fb.connecting_link_m
+                        )
+                    }
+                    _ => "the cylinder length cannot be computed at the pose".to_string(),
+                };
+                c.push(format!("{p}/attachment"), detail);
+            }
+            Some(len) => {
+                let tol = 1e-9;
+                if len < cyl.c_min_m - tol || len > cyl.c_max_m + tol {
+                    let pose = [
+                        model.pose_deg.theta3,
+                        model.pose_deg.theta4,
+                        model.pose_deg.theta5,
+                    ][i];
+                    c.push(
+                        format!("{at}/pose_deg/{}", angles[i]),
+                        format!(
+                            "at {pose}° the {key} cylinder would be {len:.4} m long, outside its stroke [{}, {}] m",
+                            cyl.c_min_m, cyl.c_max_m
+                        ),
+                    );
+                } else {
+                    let head = cyl.head_area_m2() * (len - cyl.c_min_m) + cyl.dead_volume_head_m3;
+                    let rod = cyl.rod_area_m2() * (cyl.c_max_m - len) + cyl.dead_volume_rod_m3;
+                    for (side, v) in [("head", head), ("rod", rod)] {
+                        if v <= 0.0 {
+                            c.push(
+                                format!("{p}/dead_volume_{side}_m3"),
+                                format!("the {side} chamber holds no oil at the pose (cylinder at its stroke end): eq. 12 needs a dead volume"),
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+    checker.into_result()
 }

@@ -6,7 +6,6 @@
 //! start of its s_i): x_i along the chord to the next joint, z_i the upper normal.
 
 use super::oil::Oil;
-use crate::assembly::kinematics::Chain;
 use crate::error::{pointer_token, Checker, Violation};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -511,10 +510,9 @@ impl ExcavatorModel {
         }
         self.validate_payload(&mut c, at);
         self.validate_provenance(&mut c, at);
-        // Geometry at the pose only once every number is finite and positive where needed.
-        if c.is_empty() {
-            self.validate_pose_geometry(&mut c, at);
-        }
+        // The geometry at the pose (cylinder lengths within their strokes, the linkage
+        // closed) needs the kinematics: `assembly::kinematics::check_pose` checks it, after
+        // this, so that the model does not depend on the stage that consumes it.
         c.into_result()
     }
 
@@ -671,63 +669,6 @@ impl ExcavatorModel {
                     &p,
                     format!("must start with one of {}", PROVENANCE_TAGS.join(", ")),
                 );
-            }
-        }
-    }
-
-    /// Cylinder lengths inside their strokes and the linkage closed, at the pose.
-    fn validate_pose_geometry(&self, c: &mut Checker, at: &str) {
-        let chain = Chain::new(self);
-        let q = [0.0; 6];
-        let angles = ["theta3", "theta4", "theta5"];
-        for (i, (key, cyl)) in self.cylinders.iter().into_iter().enumerate() {
-            let p = format!("{at}/cylinders/{key}");
-            match chain.cylinder_length(i, &q) {
-                None => {
-                    let detail = match &cyl.attachment {
-                        Attachment::FourBar(fb) => {
-                            let d = chain.linkage_span(i, &q).unwrap_or(f64::NAN);
-                            format!(
-                                "the linkage cannot close at the pose ({} = {}°): |GK| = {d:.4} m but the links give {:.4} … {:.4} m",
-                                angles[i],
-                                [self.pose_deg.theta3, self.pose_deg.theta4, self.pose_deg.theta5][i],
-                                (fb.guide_link_m - fb.connecting_link_m).abs(),
-                                fb.guide_link_m + fb.connecting_link_m
-                            )
-                        }
-                        _ => "the cylinder length cannot be computed at the pose".to_string(),
-                    };
-                    c.push(format!("{p}/attachment"), detail);
-                }
-                Some(len) => {
-                    let tol = 1e-9;
-                    if len < cyl.c_min_m - tol || len > cyl.c_max_m + tol {
-                        let pose = [
-                            self.pose_deg.theta3,
-                            self.pose_deg.theta4,
-                            self.pose_deg.theta5,
-                        ][i];
-                        c.push(
-                            format!("{at}/pose_deg/{}", angles[i]),
-                            format!(
-                                "at {pose}° the {key} cylinder would be {len:.4} m long, outside its stroke [{}, {}] m",
-                                cyl.c_min_m, cyl.c_max_m
-                            ),
-                        );
-                    } else {
-                        let head =
-                            cyl.head_area_m2() * (len - cyl.c_min_m) + cyl.dead_volume_head_m3;
-                        let rod = cyl.rod_area_m2() * (cyl.c_max_m - len) + cyl.dead_volume_rod_m3;
-                        for (side, v) in [("head", head), ("rod", rod)] {
-                            if v <= 0.0 {
-                                c.push(
-                                    format!("{p}/dead_volume_{side}_m3"),
-                                    format!("the {side} chamber holds no oil at the pose (cylinder at its stroke end): eq. 12 needs a dead volume"),
-                                );
-                            }
-                        }
-                    }
-                }
             }
         }
     }

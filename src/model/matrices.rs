@@ -284,7 +284,10 @@ impl MatricesModel {
                 .unwrap_or(f64::NAN);
             c.push(
                 format!("{at}/M"),
-                format!("M must be positive definite (smallest eigenvalue {smallest:.6e})"),
+                format!(
+                    "M must be positive definite (smallest eigenvalue {})",
+                    crate::error::human(smallest)
+                ),
             );
         }
         c.into_result()?;

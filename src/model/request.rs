@@ -249,12 +249,12 @@ fn shape_error(err: serde_path_to_error::Error<serde_json::Error>) -> InputError
             format!(
                 "number out of range (beyond ±1.8e308) at line {}, column {}",
                 inner.line(),
-                inner.column()
+                human_column(inner.column())
             ),
         )]),
         Category::Syntax | Category::Eof | Category::Io => InputError::Malformed {
             line: inner.line(),
-            column: inner.column(),
+            column: human_column(inner.column()),
             message: strip_position(&inner.to_string()),
         },
         Category::Data => {
@@ -267,6 +267,13 @@ fn shape_error(err: serde_path_to_error::Error<serde_json::Error>) -> InputError
             InputError::Schema(vec![Violation::new(pointer, detail)])
         }
     }
+}
+
+/// Columns count from 1. serde_json reports 0 for a position just after a line break (an
+/// error at the very start of a line, or the end of input after a newline): column 1 of
+/// that line, to a person.
+fn human_column(column: usize) -> usize {
+    column.max(1)
 }
 
 fn strip_position(msg: &str) -> String {
@@ -317,7 +324,7 @@ pub fn parse_json<T: serde::de::DeserializeOwned + JsonSchema + 'static>(
         ) {
             (InputError::Schema(_), Err(syntax)) if !syntax.is_data() => InputError::Malformed {
                 line: syntax.line(),
-                column: syntax.column(),
+                column: human_column(syntax.column()),
                 message: strip_position(&syntax.to_string()),
             },
             // serde's "duplicate field" names the object at best: name the key.
@@ -334,7 +341,7 @@ pub fn parse_json<T: serde::de::DeserializeOwned + JsonSchema + 'static>(
     })?;
     de.end().map_err(|e| InputError::Malformed {
         line: e.line(),
-        column: e.column(),
+        column: human_column(e.column()),
         message: strip_position(&e.to_string()),
     })?;
     let strict = super::strict::violations::<T>(bytes);

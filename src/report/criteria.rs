@@ -42,12 +42,13 @@ pub fn verdict(
         );
     }
     if let Some(l) = criteria.max_damping_time_s {
+        // A coordinate not damped within the run has no damping time: the criterion cannot
+        // be shown to hold, so it fails (value null), whatever the limit.
         let worst = ind
             .coordinates
             .values()
-            .map(|c| c.damping_time_s)
-            .fold(0.0, f64::max);
-        check("max_damping_time_s", Some(worst), l, false);
+            .try_fold(0.0, |w: f64, c| c.damping_time_s.map(|d| w.max(d)));
+        check("max_damping_time_s", worst, l, false);
     }
     if let Some(l) = criteria.max_crosscheck_rel_diff {
         check(

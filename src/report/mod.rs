@@ -59,6 +59,11 @@ impl CoordinateAcc {
         }
     }
 
+    /// The last sample still exceeds the threshold: the damping time is beyond the run.
+    fn still_above(&self) -> bool {
+        self.peak > 0.0 && self.last.is_some_and(|(t, _)| t == self.damping_time)
+    }
+
     fn push(&mut self, t: f64, q: f64, threshold: f64) {
         let a = q.abs();
         if a > self.peak {
@@ -345,7 +350,8 @@ impl Indicators {
                     peak_time_s: acc.peak_time,
                     rms: (acc.sum_sq / count).sqrt(),
                     period_s: acc.period(),
-                    damping_time_s: acc.damping_time,
+                    damping_time_s: (!acc.still_above()).then_some(acc.damping_time),
+                    not_damped_within_run: acc.still_above(),
                     crosscheck_rel_diff: direct,
                     classical_rel_diff: classical,
                 },
@@ -449,6 +455,25 @@ mod tests {
         );
         let p = acc.period().expect("oscillates");
         assert!((p - 1.0).abs() < 1e-3, "period {p}");
+        assert!(!acc.still_above(), "decayed within the run");
+    }
+
+    #[test]
+    fn a_signal_still_above_the_threshold_at_the_end_is_not_damped() {
+        // e^{-t/10} sin(2π t + 0.5) over 5 s: the last sample is still at ~50 % of the peak.
+        let mut acc = CoordinateAcc::new();
+        for k in 0..=500 {
+            let t = k as f64 * 0.01;
+            let q = (-t / 10.0).exp() * (2.0 * std::f64::consts::PI * t + 0.5).sin();
+            acc.push(t, q, 0.05);
+        }
+        assert!(acc.still_above(), "damping time {}", acc.damping_time);
+        // A coordinate that never moves is not "still oscillating".
+        let mut zero = CoordinateAcc::new();
+        for k in 0..=10 {
+            zero.push(k as f64, 0.0, 0.05);
+        }
+        assert!(!zero.still_above());
     }
 
     #[test]

@@ -67,6 +67,9 @@ enum Evaluation {
 /// The exact response of the homogeneous system from y0 = [q(0), q̇(0)].
 pub struct ExactSolution {
     eval: Evaluation,
+    /// The initial state: the solution at t = 0 by definition, returned as given rather
+    /// than re-summed from the modes (which leaves round-off, ~1e-18, where y0 is 0).
+    y0: Vec<f64>,
 }
 
 /// Two increments closer than this share one e^{A Δt}: SAME_STEP_REL · (|Δt| + |t|). A time t
@@ -112,6 +115,7 @@ impl ExactSolution {
             if let Some(modal) = Modal::new(modes, y0) {
                 return Ok(ExactSolution {
                     eval: Evaluation::Modal(modal),
+                    y0: y0.to_vec(),
                 });
             }
         }
@@ -123,6 +127,7 @@ impl ExactSolution {
                 last: None,
                 step: None,
             }),
+            y0: y0.to_vec(),
         })
     }
 
@@ -139,6 +144,10 @@ impl ExactSolution {
     /// # Panics
     /// When `out` does not have 2n entries (a programming error, not user input).
     pub fn state_at(&mut self, t: f64, out: &mut [f64]) {
+        if t == 0.0 {
+            out.copy_from_slice(&self.y0);
+            return;
+        }
         match &mut self.eval {
             Evaluation::Modal(m) => m.state_at(t, out),
             Evaluation::Exponential(e) => e.state_at(t, out),
