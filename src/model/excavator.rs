@@ -57,11 +57,14 @@ pub struct Member {
     /// t_i: joint O_i to the mass centre [m], local (x, z).
     pub t_m: [f64; 2],
     /// m_i [kg].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub mass_kg: f64,
     /// Central moment of inertia about the axis parallel to Y [kg·m²].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub j_y_kg_m2: f64,
     /// Central moment of inertia about the vertical axis [kg·m²] (slew block; not used for L1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub j_z_kg_m2: Option<f64>,
 }
 
@@ -94,27 +97,37 @@ impl Cylinders {
 #[serde(deny_unknown_fields)]
 pub struct Cylinder {
     /// Bore D [m] (piston diameter; A1 = πD²/4).
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub bore_m: f64,
     /// Rod diameter [m] (A2 = π(D² − rod²)/4).
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub rod_m: f64,
     /// c_p: pin-to-pin length fully retracted [m].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub c_min_m: f64,
     /// c_k: pin-to-pin length fully extended [m].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub c_max_m: f64,
     /// n_c: cylinders acting in parallel (default 1).
     #[serde(default = "one")]
+    #[schemars(range(min = 1))]
     pub count: u32,
     /// Mass of one cylinder [kg], lumped half at each attachment point (docs/model.md §2).
     /// Default 0: the member masses already contain the cylinders.
     #[serde(default)]
+    #[schemars(range(min = 0))]
     pub mass_kg: f64,
     /// V1: dead volume of the head (piston-side) chamber and its hoses [m³].
+    #[schemars(range(min = 0))]
     pub dead_volume_head_m3: f64,
     /// V2: dead volume of the rod-side chamber and its hoses [m³].
+    #[schemars(range(min = 0))]
     pub dead_volume_rod_m3: f64,
     /// l: piston (guide) length in eq. 16 [m].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub piston_length_m: f64,
     /// Diametral clearance D − d between piston and bore [m] (eq. 16).
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub clearance_m: f64,
     /// How eq. 16's gap term (D − d) is read (docs/model.md §9.5.3); default diametral.
     #[serde(default)]
@@ -216,8 +229,10 @@ pub struct FourBar {
     /// Guide-link pivot G (on L4).
     pub guide_pivot: Pin,
     /// Guide link length |GJ| [m].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub guide_link_m: f64,
     /// Connecting link length |JK| [m].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub connecting_link_m: f64,
     /// Bucket pin K of the connecting link (on L5).
     pub bucket_pin: Pin,
@@ -242,20 +257,26 @@ pub enum LinkSide {
 pub struct SlewDrive {
     /// d21 referred to the platform [m³/rad] (or give the motor's with `gear_ratio`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub displacement_m3_per_rad: Option<f64>,
     /// Motor displacement per radian of the motor shaft [m³/rad].
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub motor_displacement_m3_per_rad: Option<f64>,
     /// Motor turns per platform turn.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub gear_ratio: Option<f64>,
     /// V21 = V22: oil volume of each motor duct [m³].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub duct_volume_m3: f64,
     /// b2 at the platform [N·m·s/rad] (or give `damping_ratio`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0))]
     pub damping_nms_per_rad: Option<f64>,
     /// ζ of the slew mode: b2 = 2ζ√(k2·M22).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0))]
     pub damping_ratio: Option<f64>,
     /// Swing relief setting [Pa] (default [`DEFAULT_SWING_RELIEF_PA`]). The slew stays a
     /// linear block in every model; the setting is reported beside its pressures.
@@ -268,28 +289,36 @@ pub struct SlewDrive {
 #[serde(deny_unknown_fields)]
 pub struct SupportBase {
     /// Track gauge (centre to centre) [m]; a = gauge/2.
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub gauge_m: f64,
     /// Shoe width [m].
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub shoe_width_m: f64,
     /// Track length bearing on the ground [m] (A1 = length × shoe width).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub bearing_length_m: Option<f64>,
     /// Height of the L1 mass centre O above the ground [m] (working range, lift chart).
+    #[schemars(range(min = 0))]
     pub centre_height_m: f64,
     /// E_ro: modulus of subgrade reaction [N/m³] (eq. 11), or give `soil` or `k_o_n_per_m`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub reaction_modulus_n_per_m3: Option<f64>,
     /// A soil preset instead of E_ro (mid-range of Bowles, Table 9-1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub soil: Option<Soil>,
     /// E_po: damping modulus [s] (eq. 14), or give `b_o_ns_per_m`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0))]
     pub damping_modulus_s: Option<f64>,
     /// k_o under one track [N/m], given directly.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub k_o_n_per_m: Option<f64>,
     /// b_o under one track [N·s/m], given directly.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0))]
     pub b_o_ns_per_m: Option<f64>,
     /// What eq. 11's A1 is (docs/model.md §9.5.2); default `per_track`.
     #[serde(default)]

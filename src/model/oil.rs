@@ -71,18 +71,22 @@ pub struct Oil {
     pub grade: Option<OilGrade>,
     /// Custom kinematic viscosity at 40 °C [cSt] (with `nu100_cst`, instead of `grade`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub nu40_cst: Option<f64>,
     /// Custom kinematic viscosity at 100 °C [cSt].
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub nu100_cst: Option<f64>,
     /// Oil temperature [°C].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub temperature_c: Option<f64>,
     /// Effective bulk modulus E_u [Pa], given directly (eq. 12).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub bulk_modulus_pa: Option<f64>,
     /// Dynamic viscosity η [Pa·s], given directly (eq. 16).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub viscosity_pa_s: Option<f64>,
 }
 

@@ -28,6 +28,7 @@ pub struct RunRequest {
     pub direct: DirectSettings,
     /// Damping time: the last time |q| exceeds this fraction of its peak (default 0.05).
     #[serde(default = "default_threshold")]
+    #[schemars(extend("exclusiveMinimum" = 0, "exclusiveMaximum" = 1))]
     pub damping_threshold: f64,
     /// Acceptance criteria for CI jobs: the summary carries a verdict for each one given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -61,9 +62,11 @@ pub struct InitialConditions {
 pub struct Sampling {
     /// End of the simulated span [s] (default 10).
     #[serde(default = "default_t_end")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub t_end_s: f64,
     /// Interval between output samples [s] (default 0.005: 2001 samples over 10 s).
     #[serde(default = "default_dt")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub interval_s: f64,
 }
 
@@ -134,16 +137,20 @@ pub struct DirectSettings {
     pub method: DirectMethod,
     /// Relative tolerance of the adaptive methods (default 1e-8). Local, per step.
     #[serde(default = "default_rtol")]
+    #[schemars(extend("exclusiveMinimum" = 0, "maximum" = 0.1))]
     pub rtol: f64,
     /// Absolute tolerance of the adaptive methods (default 1e-10).
     #[serde(default = "default_atol")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub atol: f64,
     /// Generalized-α spectral radius at infinite frequency, in [0, 1] (default 0.9).
     #[serde(default = "default_rho")]
+    #[schemars(range(min = 0, max = 1))]
     pub rho_inf: f64,
     /// Generalized-α fixed step [s]; the sample interval divided by 10 when omitted. The
     /// sample interval must be a whole multiple of it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub step_s: Option<f64>,
 }
 
