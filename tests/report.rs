@@ -391,7 +391,15 @@ fn coordinate_indicators_follow_from_the_samples() {
             .rev()
             .find(|x| x.exact[i].abs() > threshold * peak)
             .expect("exceeds at the peak");
-        assert_eq!(c.damping_time_s, last.t, "{name} damping time");
+        // Still above at the last sample: not damped within the run, no time.
+        let end = s.last().expect("samples").t;
+        if last.t == end {
+            assert!(c.not_damped_within_run, "{name}");
+            assert_eq!(c.damping_time_s, None, "{name} damping time");
+        } else {
+            assert!(!c.not_damped_within_run, "{name}");
+            assert_eq!(c.damping_time_s, Some(last.t), "{name} damping time");
+        }
     }
 }
 
@@ -440,7 +448,7 @@ fn each_criterion_passes_and_fails_on_the_right_side_of_its_limit() {
     let worst_dt = sum
         .coordinates
         .values()
-        .map(|c| c.damping_time_s)
+        .map(|c| c.damping_time_s.expect("damped within the run"))
         .fold(0.0, f64::max);
     let crosscheck = sum.crosscheck.as_ref().unwrap().max_rel_diff;
     // The static ratio from the moments of the weights about the tipping line.
@@ -560,7 +568,7 @@ fn criteria_in_a_request_decide_the_outcome() {
     let worst_dt = sum
         .coordinates
         .values()
-        .map(|c| c.damping_time_s)
+        .map(|c| c.damping_time_s.expect("damped within the run"))
         .fold(0.0, f64::max);
     let crosscheck = sum.crosscheck.as_ref().unwrap().max_rel_diff;
     let min_zeta = modes(&r.events)
