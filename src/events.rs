@@ -61,6 +61,9 @@ pub struct RunEvent {
     pub damping_threshold: f64,
     /// The initial conditions actually used.
     pub initial: InitialConditions,
+    /// The nonlinear model's settings, defaults filled in, when it runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nonlinear: Option<crate::model::NonlinearSettings>,
 }
 
 /// The assembled system.
@@ -161,6 +164,111 @@ pub struct SampleEvent {
     /// Far-track reaction [N] from the exact solution (excavator).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub far_track_n: Option<f64>,
+    /// The nonlinear model at this time, when the request asked for it (absent after its
+    /// integration ended early: see `summary.nonlinear.integration_ended_s`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nonlinear: Option<NonlinearSample>,
+}
+
+/// The nonlinear model at one output time (docs/model.md §10).
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct NonlinearSample {
+    /// q in the coordinate order of `exact`, deviations from rest, same units (θ2 is the
+    /// linear slew block's: slew is not part of the nonlinear model).
+    pub q: Vec<f64>,
+    /// Horizontal displacement of the L1 mass centre [m].
+    pub x1_m: f64,
+    /// Vertical reaction of the near track [N] (≥ 0).
+    pub near_track_n: f64,
+    /// Vertical reaction of the far track [N] (≥ 0: soil does not pull).
+    pub far_track_n: f64,
+    /// Height of the far shoe's lowest point above the ground [m] (0 in contact).
+    pub far_track_lift_m: f64,
+    /// Chamber pressures [Pa, gauge], in the order of `static.chambers`.
+    pub chamber_pressures_pa: Vec<f64>,
+}
+
+/// One interval with the far track off the ground.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct LiftOffInterval {
+    /// When the far track's reaction reached zero [s].
+    pub start_s: f64,
+    /// When it touched down again [s]; null while still in the air at the end.
+    pub end_s: Option<f64>,
+    /// Highest lift of its lowest point in the interval [m].
+    pub max_lift_m: f64,
+}
+
+/// One chamber of the nonlinear model over the run.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct NonlinearChamberSummary {
+    pub name: String,
+    /// Pressure at rest (base pressure included) [Pa].
+    pub static_pa: f64,
+    /// Relief setting [Pa]; null with relief switched off.
+    pub relief_pa: Option<f64>,
+    pub min_pa: f64,
+    pub max_pa: f64,
+    /// Time spent on the cavitation floor [s].
+    pub cavitation_s: f64,
+    /// Oil discharged through the relief valve [m³].
+    pub relief_volume_m3: f64,
+}
+
+/// One cylinder's end stops over the run.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct EndStopSummary {
+    pub name: String,
+    /// Time in contact with either end stop [s].
+    pub contact_s: f64,
+    /// Largest stop force, all cylinders of the group [N].
+    pub max_force_n: f64,
+}
+
+/// The nonlinear solution against the linear one, or against itself at tighter tolerance.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct NonlinearDifference {
+    /// Worst over the coordinates of max |a − b| / max |b| (b the reference).
+    pub max_rel_diff: f64,
+    /// The same per coordinate.
+    pub coordinates: BTreeMap<String, f64>,
+    pub note: String,
+}
+
+/// What the nonlinear model says of the run (docs/model.md §10).
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct NonlinearSummary {
+    /// The far track's reaction reached zero.
+    pub lift_off: bool,
+    /// Intervals with the far track off the ground (at most 1000 listed).
+    pub lift_off_intervals: Vec<LiftOffInterval>,
+    /// Highest lift of the far track [m].
+    pub max_lift_m: f64,
+    /// Largest |θ1| [rad].
+    pub max_tilt_rad: f64,
+    /// The combined mass centre passed the tipping line with the far track in the air.
+    pub tipped: bool,
+    /// When it did [s]; null if it did not.
+    pub tipping_time_s: Option<f64>,
+    /// Minimum over the run of W (R − z) − T: the energy still missing to tip [J]
+    /// (negative: the machine had enough to tip).
+    pub energy_margin_to_tipping_j: f64,
+    pub far_track_min_n: f64,
+    pub near_track_max_n: f64,
+    pub chambers: Vec<NonlinearChamberSummary>,
+    pub end_stops: Vec<EndStopSummary>,
+    /// The nonlinear solution against the linear exact one.
+    pub vs_linear: NonlinearDifference,
+    /// The nonlinear solution against the same integration at 100 × tighter tolerances.
+    pub crosscheck: NonlinearDifference,
+    /// The rest state is a static equilibrium (false: the far track carries nothing at rest,
+    /// the machine starts level on its near track).
+    pub rest_is_equilibrium: bool,
+    /// The integration stopped here, the machine lying over (null: it ran to the end).
+    pub integration_ended_s: Option<f64>,
+    pub solver: crate::solutions::nonlinear::NonlinearSolverStats,
+    pub crosscheck_solver: crate::solutions::nonlinear::NonlinearSolverStats,
+    pub notes: Vec<String>,
 }
 
 /// Indicators of one coordinate, from the exact solution.
@@ -282,6 +390,9 @@ pub struct SummaryEvent {
     pub timings: Timings,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub verdict: Option<Verdict>,
+    /// The nonlinear model's results, when the request asked for them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nonlinear: Option<NonlinearSummary>,
 }
 
 /// Wall-clock seconds per stage of one run (the profile of a request at the stage level).
@@ -307,6 +418,8 @@ pub struct Timings {
     pub indicators_s: f64,
     /// Handing events to the transport: building, serializing and writing them out.
     pub output_s: f64,
+    /// The nonlinear model's two integrations and its indicators (0 without it).
+    pub nonlinear_s: f64,
 }
 
 /// A failure after the stream started (the request itself was valid).

@@ -3,14 +3,17 @@
 //! then [`Prepared::run`] or [`Prepared::modes`] with a sink that writes each event out.
 
 use crate::analysis::{self, ComplexModes, ModeKind, NormalModes};
+use crate::assembly::nonlinear::{NonlinearModel, NQ, PLANAR};
 use crate::assembly::{self, Assembled};
 use crate::error::InputError;
 use crate::events::*;
 use crate::model::matrices::Matrix;
 use crate::model::{DirectMethod, InitialConditions, Limits, Model, RunRequest};
+use crate::report::nonlinear::{NonlinearIndicators, NonlinearSetup};
 use crate::report::{self, Indicators, MachineIndicators};
 use crate::solutions::classical::ClassicalModal;
 use crate::solutions::exact::ExactSolution;
+use crate::solutions::nonlinear::{self as nl_solver, Advance, Tolerances};
 use crate::solutions::{direct, SolveError};
 use sha2::{Digest, Sha256};
 use std::ops::ControlFlow;
@@ -35,6 +38,8 @@ pub struct Prepared {
     pub request_hash: String,
     /// Wall-clock seconds spent validating and assembling.
     pub assembly_s: f64,
+    /// The nonlinear model, when the request asked for it (docs/model.md §10).
+    pub nonlinear: Option<NonlinearModel>,
 }
 
 /// How a run ended.
@@ -91,6 +96,12 @@ pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputEr
     let y0 = request
         .initial_state(&assembled.system.coordinates)
         .map_err(InputError::Invalid)?;
+    let nonlinear = match (&request.nonlinear, &request.model, &assembled.excavator) {
+        (Some(settings), Model::Excavator(model), Some(x)) => {
+            Some(NonlinearModel::new(model, x, settings, "/model").map_err(InputError::Invalid)?)
+        }
+        _ => None,
+    };
     let canonical = serde_json::to_vec(&request).unwrap_or_default();
     let request_hash = format!("sha256:{:x}", Sha256::digest(&canonical));
     Ok(Prepared {
@@ -100,6 +111,7 @@ pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputEr
         limits: limits.clone(),
         request_hash,
         assembly_s: started.elapsed().as_secs_f64(),
+        nonlinear,
     })
 }
 
@@ -176,6 +188,7 @@ impl Prepared {
             max_steps: self.limits.max_steps,
             damping_threshold: r.damping_threshold,
             initial: self.initial_used(),
+            nonlinear: r.nonlinear.clone(),
         }
     }
 
@@ -334,11 +347,77 @@ impl Prepared {
             assembly_s: self.assembly_s,
             ..Timings::default()
         };
-        let (normal, complex, mut exact) = match self.header(sink, &mut timings) {
+        let analysis = match self.header(sink, &mut timings) {
             Ok(v) => v,
             Err(outcome) => return outcome,
         };
+        let (Some(model), Some(settings)) = (&self.nonlinear, &self.request.nonlinear) else {
+            return self.stream(control, sink, started, timings, analysis, None);
+        };
+        // The nonlinear model runs twice, at the request's tolerances and 100 × tighter (its
+        // cross-check), in step with the linear solutions.
+        let y0 = self.nonlinear_initial_state(model);
+        let tol = Tolerances {
+            rtol: settings.rtol,
+            atol: settings.atol,
+        };
+        let t_end = self.request.sampling.time(self.samples() - 1);
+        let max_steps = self.limits.max_steps;
+        let setup = NonlinearSetup {
+            coordinates: self.coordinates().to_vec(),
+            chambers: model
+                .chambers
+                .iter()
+                .map(|c| (c.name.clone(), c.rest_pressure_pa, c.relief_pa))
+                .collect(),
+            cylinders: model.cylinders.iter().map(|c| c.name.clone()).collect(),
+            weight_n: model.weight_n(),
+            rest_is_equilibrium: model.rest_is_equilibrium,
+        };
+        let result = nl_solver::with_stepper(model, &y0, tol, t_end, max_steps, |main| {
+            nl_solver::with_stepper(model, &y0, tol.tighter(), t_end, max_steps, |tight| {
+                let run = NonlinearRun {
+                    model,
+                    rtol: tol.rtol,
+                    main,
+                    tight,
+                    acc: NonlinearIndicators::new(setup),
+                    elapsed_s: 0.0,
+                };
+                self.stream(control, sink, started, timings, analysis, Some(run))
+            })
+        });
+        match result {
+            Ok(Ok(outcome)) => outcome,
+            Ok(Err(e)) | Err(e) => fail(sink, solve_error_event(&e)),
+        }
+    }
 
+    /// y0 of the nonlinear model from the request's initial conditions (by coordinate
+    /// name; θ2 stays with the linear slew block).
+    fn nonlinear_initial_state(&self, model: &NonlinearModel) -> Vec<f64> {
+        let n = self.coordinates().len();
+        let (mut q0, mut v0) = ([0.0; NQ], [0.0; NQ]);
+        for (k, name) in PLANAR.iter().enumerate() {
+            if let Some(i) = self.coordinates().iter().position(|c| c == name) {
+                q0[k] = self.y0[i];
+                v0[k] = self.y0[n + i];
+            }
+        }
+        model.initial_state(&q0, &v0)
+    }
+
+    /// The sample loop and the summary, with the nonlinear model beside the linear one when
+    /// `nonlinear` is given.
+    fn stream(
+        &self,
+        control: &Control,
+        sink: &mut Sink<'_>,
+        started: Instant,
+        mut timings: Timings,
+        (normal, complex, mut exact): Analysis,
+        mut nonlinear: Option<NonlinearRun<'_>>,
+    ) -> Outcome {
         let sys = &self.assembled.system;
         let n = sys.dofs();
         let req = &self.request;
@@ -399,14 +478,27 @@ impl Prepared {
             let far = indicators.push(t, &state, direct_q, &q_classical);
             let after_indicators = Instant::now();
             sample_timings.indicators_s += (after_indicators - after_classical).as_secs_f64();
+            let nl_sample = match nonlinear.as_mut() {
+                None => None,
+                Some(run) => match run.sample(t, &state[..n], &sys.coordinates) {
+                    Ok(s) => s,
+                    Err(e) => {
+                        stop = Some(solve_error_event(&e));
+                        return ControlFlow::Break(());
+                    }
+                },
+            };
+            let after_nonlinear = Instant::now();
+            sample_timings.nonlinear_s += (after_nonlinear - after_indicators).as_secs_f64();
             let ev = Event::Sample(SampleEvent {
                 t,
                 exact: state[..n].to_vec(),
                 direct: direct_q.map(|q| q.to_vec()),
                 far_track_n: far,
+                nonlinear: nl_sample,
             });
             let sent = sink(ev);
-            sample_timings.output_s += after_indicators.elapsed().as_secs_f64();
+            sample_timings.output_s += after_nonlinear.elapsed().as_secs_f64();
             if sent.is_break() {
                 cancelled = true;
                 return ControlFlow::Break(());
@@ -451,11 +543,13 @@ impl Prepared {
         let inside = sample_timings.exact_sampling_s
             + sample_timings.classical_s
             + sample_timings.indicators_s
-            + sample_timings.output_s;
+            + sample_timings.output_s
+            + sample_timings.nonlinear_s;
         timings.exact_sampling_s = sample_timings.exact_sampling_s;
         timings.classical_s = sample_timings.classical_s;
         timings.indicators_s = sample_timings.indicators_s;
         timings.output_s += sample_timings.output_s;
+        timings.nonlinear_s = sample_timings.nonlinear_s;
         timings.direct_s = if has_direct {
             (loop_s - inside).max(0.0)
         } else {
@@ -469,10 +563,11 @@ impl Prepared {
             .iter()
             .map(|m| m.damping_ratio)
             .fold(f64::INFINITY, f64::min);
+        let nonlinear = nonlinear.map(|run| run.finish());
         let verdict = req
             .criteria
             .as_ref()
-            .map(|c| report::verdict(c, &ind, min_damping, stable));
+            .map(|c| report::verdict(c, &ind, min_damping, stable, nonlinear.as_ref()));
         let passed = verdict.as_ref().map(|v| v.passed);
         let summary = SummaryEvent {
             samples: self.samples(),
@@ -487,11 +582,87 @@ impl Prepared {
             wall_time_s: started.elapsed().as_secs_f64(),
             timings,
             verdict,
+            nonlinear,
         };
         if sink(Event::Summary(Box::new(summary))).is_break() {
             return Outcome::Cancelled;
         }
         Outcome::Completed { verdict: passed }
+    }
+}
+
+/// The nonlinear model's two integrations and its indicators, during one run.
+struct NonlinearRun<'r> {
+    model: &'r NonlinearModel,
+    rtol: f64,
+    main: &'r mut dyn Advance,
+    tight: &'r mut dyn Advance,
+    acc: NonlinearIndicators,
+    elapsed_s: f64,
+}
+
+/// The nonlinear q in the order of the linear coordinates: θ2 from the linear block.
+fn nonlinear_q(y: &[f64], linear_q: &[f64], coordinates: &[String]) -> Vec<f64> {
+    coordinates
+        .iter()
+        .enumerate()
+        .map(|(i, name)| match PLANAR.iter().position(|p| p == name) {
+            Some(k) => y[k],
+            None => linear_q[i],
+        })
+        .collect()
+}
+
+impl NonlinearRun<'_> {
+    /// Advance both integrations to t; the sample there (None once the machine lies over).
+    fn sample(
+        &mut self,
+        t: f64,
+        linear_q: &[f64],
+        coordinates: &[String],
+    ) -> Result<Option<NonlinearSample>, SolveError> {
+        let clock = Instant::now();
+        let NonlinearRun {
+            model,
+            main,
+            tight,
+            acc,
+            ..
+        } = self;
+        let y = main.advance_to(t, &mut |ts, ys| {
+            if let Some(o) = model.observe(ys) {
+                acc.on_step(ts, &o);
+            }
+        })?;
+        let y_tight = tight.advance_to(t, &mut |_, _| {})?;
+        let out = match y {
+            None => None,
+            Some(y) => {
+                let o = model.observe(&y).ok_or_else(|| SolveError::Integrator {
+                    t,
+                    message: "the nonlinear state left the model (a linkage cannot close)".into(),
+                })?;
+                let q = nonlinear_q(&y, linear_q, coordinates);
+                let tq = y_tight.map(|yt| nonlinear_q(&yt, linear_q, coordinates));
+                acc.on_sample(&q, linear_q, tq.as_deref());
+                Some(NonlinearSample {
+                    q,
+                    x1_m: o.q[0],
+                    near_track_n: o.near_track_n,
+                    far_track_n: o.far_track_n,
+                    far_track_lift_m: o.far_lift_m(),
+                    chamber_pressures_pa: o.pressures_pa.to_vec(),
+                })
+            }
+        };
+        self.elapsed_s += clock.elapsed().as_secs_f64();
+        Ok(out)
+    }
+
+    fn finish(self) -> NonlinearSummary {
+        let ended = self.main.ended_at();
+        self.acc
+            .finish(ended, self.rtol, self.main.stats(), self.tight.stats())
     }
 }
 

@@ -328,6 +328,37 @@ impl Chain {
         Some(out)
     }
 
+    /// Every mass point (as [`Chain::masses`]) and the three cylinder lengths at q, from one
+    /// evaluation of the frames (the nonlinear model needs both at every step).
+    pub fn masses_and_lengths<D: Scalar>(&self, q: &[D; 6]) -> Option<(Vec<(f64, P<D>)>, [D; 3])> {
+        let f = self.frames(q);
+        let mut out: Vec<(f64, P<D>)> = (0..5)
+            .map(|i| (self.mass[i], Self::point(&f, i, self.t[i])))
+            .collect();
+        for (m, loc) in &self.points {
+            let p = match loc {
+                Location::Member(i, local) => Self::point(&f, *i, *local),
+                Location::LinkJ(i) => self.link_j(*i, &f)?,
+                Location::Joint(i) => f.origin[*i],
+            };
+            out.push((*m, p));
+        }
+        let mut lengths = [D::from(0.0); 3];
+        for (i, c) in lengths.iter_mut().enumerate() {
+            *c = match &self.cylinders[i] {
+                CylGeom::Pins { base, rod } => Self::point(&f, rod.0, rod.1)
+                    .sub(Self::point(&f, base.0, base.1))
+                    .norm(),
+                CylGeom::FourBar { base, .. } => self
+                    .link_j(i, &f)?
+                    .sub(Self::point(&f, base.0, base.1))
+                    .norm(),
+                CylGeom::Arm { arm, length } => q[i + 3] * *arm + *length,
+            };
+        }
+        Some((out, lengths))
+    }
+
     /// Gravity potential E_p,g = g Σ m z(q) (eq. 8's last term, exact).
     pub fn gravity_potential<D: Scalar>(&self, q: &[D; 6]) -> Option<D> {
         let ms = self.masses(q)?;

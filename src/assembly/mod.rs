@@ -3,6 +3,7 @@
 
 pub mod excavator;
 pub mod kinematics;
+pub mod nonlinear;
 
 use crate::error::Violation;
 use crate::model::{Limits, Model};

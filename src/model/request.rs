@@ -201,6 +201,12 @@ pub struct Criteria {
     /// Require every eigenvalue to have Re λ < 0.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub require_stable: Option<bool>,
+    /// Require that the nonlinear model does not tip (needs `nonlinear`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub no_tipping: Option<bool>,
+    /// Highest allowed lift of the far track in the nonlinear model [m] (needs `nonlinear`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_lift_m: Option<f64>,
 }
 
 /// Enforced limits, published by `GET /v1/limits` and in the OpenAPI document.
@@ -526,9 +532,23 @@ impl RunRequest {
                     cr.max_crosscheck_rel_diff,
                 ),
                 ("/criteria/min_damping_ratio", cr.min_damping_ratio),
+                ("/criteria/max_lift_m", cr.max_lift_m),
             ] {
                 if let Some(v) = v {
                     c.finite(p, v);
+                }
+            }
+            if self.nonlinear.is_none() {
+                for (p, given) in [
+                    ("/criteria/no_tipping", cr.no_tipping.is_some()),
+                    ("/criteria/max_lift_m", cr.max_lift_m.is_some()),
+                ] {
+                    if given {
+                        c.push(
+                            p,
+                            "is a criterion on the nonlinear model: add \"nonlinear\": {} to the request",
+                        );
+                    }
                 }
             }
         }

@@ -1,18 +1,19 @@
 //! The acceptance verdict for CI jobs: each criterion given, its value, pass or fail.
 
-use crate::events::{CriterionResult, Verdict};
+use crate::events::{CriterionResult, NonlinearSummary, Verdict};
 use crate::model::Criteria;
 
 use super::IndicatorSummary;
 
 /// Evaluate the criteria of a request against a run's indicators and mode damping.
 /// `min_mode_damping` is the smallest damping ratio over the complex modes; `stable` is
-/// true when every Re λ < 0.
+/// true when every Re λ < 0; `nonlinear` the nonlinear model's summary when it ran.
 pub fn verdict(
     criteria: &Criteria,
     ind: &IndicatorSummary,
     min_mode_damping: f64,
     stable: bool,
+    nonlinear: Option<&NonlinearSummary>,
 ) -> Verdict {
     let mut out = Vec::new();
     let mut check = |name: &str, value: Option<f64>, limit: f64, at_least: bool| {
@@ -72,6 +73,13 @@ pub fn verdict(
             0.0,
             false,
         );
+    }
+    if criteria.no_tipping == Some(true) {
+        let tipped = nonlinear.map(|n| if n.tipped { 1.0 } else { 0.0 });
+        check("no_tipping", tipped, 0.0, false);
+    }
+    if let Some(l) = criteria.max_lift_m {
+        check("max_lift_m", nonlinear.map(|n| n.max_lift_m), l, false);
     }
     Verdict {
         passed: out.iter().all(|c| c.passed),

@@ -4,6 +4,7 @@
 //! the linear solution leaves its range, and the acceptance verdict.
 
 mod criteria;
+pub mod nonlinear;
 
 pub use criteria::verdict;
 

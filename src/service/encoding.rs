@@ -125,6 +125,7 @@ mod tests {
     fn sample(t: f64) -> Event {
         Event::Sample(SampleEvent {
             t,
+            nonlinear: None,
             exact: vec![0.5, -1e-300],
             direct: Some(vec![0.25, 2.0]),
             far_track_n: None,

@@ -427,6 +427,7 @@ mod tests {
     fn sample(t: f64) -> Event {
         Event::Sample(SampleEvent {
             t,
+            nonlinear: None,
             exact: vec![t],
             direct: None,
             far_track_n: None,

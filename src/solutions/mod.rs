@@ -9,6 +9,7 @@
 pub mod classical;
 pub mod direct;
 pub mod exact;
+pub mod nonlinear;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SolveError {
