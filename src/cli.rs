@@ -61,6 +61,14 @@ pub enum Command {
         /// Request JSON file, or - for standard input.
         file: String,
     },
+    /// The critical disturbance (FILE, or - for stdin: a run request, optionally with
+    /// `coordinate` and `max_scale`): bisect the initial condition's scale at which the far
+    /// track lifts and the machine tips, with the nonlinear model. NDJSON `critical`,
+    /// `probe` × N, `critical_summary`.
+    Critical {
+        /// Request JSON file, or - for standard input.
+        file: String,
+    },
     /// Run a parameter sweep (FILE, or - for stdin): NDJSON `sweep`, `case` × N, `sweep_summary`.
     Sweep {
         /// Sweep request JSON file, or - for standard input.
@@ -334,6 +342,25 @@ pub fn main_with(cli: Cli) -> ExitCode {
             }
             Err(code) => code,
         },
+        Command::Critical { file } => {
+            let bytes = match read_input(&file) {
+                Ok(b) => b,
+                Err(e) => {
+                    eprintln!("excavator-dyn: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            match crate::critical::prepare(&bytes, &Limits::default()) {
+                Ok(study) => {
+                    let mut write = ndjson_writer();
+                    exit_for(study.run(&Control::unlimited(), &mut |ev| write(&ev)))
+                }
+                Err(e) => {
+                    print_problem(&e);
+                    ExitCode::from(2)
+                }
+            }
+        }
         Command::Example {
             temperature_c,
             name,

@@ -13,6 +13,7 @@ pub mod analysis;
 pub mod assembly;
 pub mod budget;
 pub mod cli;
+pub mod critical;
 pub mod error;
 pub mod events;
 pub mod examples;

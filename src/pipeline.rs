@@ -395,7 +395,7 @@ impl Prepared {
 
     /// y0 of the nonlinear model from the request's initial conditions (by coordinate
     /// name; θ2 stays with the linear slew block).
-    fn nonlinear_initial_state(&self, model: &NonlinearModel) -> Vec<f64> {
+    pub fn nonlinear_initial_state(&self, model: &NonlinearModel) -> Vec<f64> {
         let n = self.coordinates().len();
         let (mut q0, mut v0) = ([0.0; NQ], [0.0; NQ]);
         for (k, name) in PLANAR.iter().enumerate() {

@@ -171,6 +171,8 @@ pub fn document(published: &PublishedLimits) -> Value {
     let sweep_event = c.schema::<crate::sweep::SweepEvent>();
     let measure_ref = c.schema::<crate::measure::MeasurementRequest>();
     let measure_event = c.schema::<crate::measure::MeasureEvent>();
+    let critical_ref = c.schema::<crate::critical::CriticalRequest>();
+    let critical_event = c.schema::<crate::critical::CriticalStreamEvent>();
     let limits_value = serde_json::to_value(published).unwrap_or(Value::Null);
     let limit_text = limits_text(published);
 
@@ -272,6 +274,27 @@ pub fn document(published: &PublishedLimits) -> Value {
             "requestBody": { "required": true, "content": { JSON: { "schema": measure_ref } } },
             "responses": refused(&[
                 ("200", study_response(&measure_event, "`measurement`, `sample` × N, `summary`")),
+                ("406", p("No offered media type satisfies `Accept`.")),
+                ("503", busy.clone()),
+            ])
+        }},
+        "/v1/critical": { "post": {
+            "operationId": "critical",
+            "summary": "Critical disturbance: the scale of the initial condition at which the far track lifts and the machine tips (nonlinear model)",
+            "description": format!("A run request (its `nonlinear` settings, or the defaults), \
+                with `coordinate` (whose initial rate the answers are quoted in; default the one \
+                with a nonzero rate) and `max_scale` (default {}, at most {}). The scale is \
+                bisected to {} % for lift-off and for tipping; each nonlinear run is a `probe` \
+                event as it finishes; `critical_summary` gives `lift_off_scale_linear` (the \
+                linear closed form), `lift_off_scale`, `tipping_scale` (null when the machine \
+                does not tip up to `max_scale`) and the rates they mean. The probes run one \
+                after another on one run slot; a client that leaves cancels the study.",
+                crate::critical::DEFAULT_MAX_SCALE, crate::critical::MAX_MAX_SCALE,
+                crate::critical::PRECISION * 100.0),
+            "security": security,
+            "requestBody": { "required": true, "content": { JSON: { "schema": critical_ref } } },
+            "responses": refused(&[
+                ("200", study_response(&critical_event, "`critical`, `probe` × N, `critical_summary`")),
                 ("406", p("No offered media type satisfies `Accept`.")),
                 ("503", busy.clone()),
             ])

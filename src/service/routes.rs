@@ -25,6 +25,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/v1/validate", post(handlers::validate))
         .route("/v1/sweeps", post(studies::sweeps))
         .route("/v1/measurements", post(studies::measurements))
+        .route("/v1/critical", post(studies::critical))
         .route("/v1/examples", get(handlers::examples))
         .route("/v1/examples/{name}", get(handlers::example))
         .route("/v1/limits", get(handlers::limits))

@@ -143,6 +143,24 @@ pub async fn sweeps(
     ))
 }
 
+/// `POST /v1/critical`: the critical disturbance, one `probe` event per nonlinear run as it
+/// finishes, then `critical_summary`. The probes run one after another on one run permit.
+pub async fn critical(
+    State(state): State<Arc<AppState>>,
+    headers: HeaderMap,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    let format = media::negotiate(headers.get(header::ACCEPT), STUDY_FORMATS)?;
+    let limits = state.config.limits.clone();
+    let prepared = blocking(move || crate::critical::prepare(&body, &limits))
+        .await?
+        .map_err(ApiError::from)?;
+    let held = permits(&state, 1)?;
+    Ok(respond(&state, held, format, move |_, control, sink| {
+        prepared.run(control, sink)
+    }))
+}
+
 /// `POST /v1/measurements`: the reconstructed coordinates of a measured run.
 pub async fn measurements(
     State(state): State<Arc<AppState>>,
