@@ -431,7 +431,7 @@ impl PreparedCritical {
         control: &Control,
     ) -> Outcome {
         match e {
-            SolveError::Stopped if !control.deadline.is_some_and(|d| Instant::now() > d) => {
+            SolveError::Stopped if control.deadline.is_none_or(|d| Instant::now() <= d) => {
                 Outcome::Cancelled
             }
             SolveError::Stopped => self.fail(

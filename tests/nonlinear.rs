@@ -301,10 +301,21 @@ fn at_rest_with_payload(mut req: RunRequest, ratio: f64) -> (SummaryEvent, f64) 
         (assembled - ratio).abs() < 1e-6,
         "payload {mass} kg gives ratio {assembled}, not {ratio}"
     );
-    excavator(&mut req).payload = Some(Payload::PointMass {
+    let m = excavator(&mut req);
+    m.payload = Some(Payload::PointMass {
         mass_kg: mass,
-        at_m: excavator(&mut req).members[4].t_m,
+        at_m: m.members[4].t_m,
     });
+    // Loads that bring a 16 t machine to its tipping limit hold the stick rod chamber above
+    // the 34.3 MPa relief at rest (a real machine could not lift them); the question here is
+    // tipping, so the valves are set out of the way.
+    for cyl in [
+        &mut m.cylinders.boom,
+        &mut m.cylinders.stick,
+        &mut m.cylinders.bucket,
+    ] {
+        cyl.relief_pa = Some(200e6);
+    }
     req.initial = Some(Default::default());
     req.nonlinear = Some(NonlinearSettings::default());
     req.direct.method = excavator_dyn::model::DirectMethod::None;
@@ -482,8 +493,7 @@ fn hostile_nonlinear_inputs_are_refused_with_pointers() {
     doc["model"]["cylinders"]["boom"]["relief_pa"] = serde_json::json!(5e6);
     doc["nonlinear"] = serde_json::json!({});
     let err = pipeline::prepare_bytes(&serde_json::to_vec(&doc).unwrap(), &Limits::default())
-        .err()
-        .expect("refused");
+        .expect_err("refused");
     assert!(err
         .violations()
         .iter()
@@ -493,15 +503,13 @@ fn hostile_nonlinear_inputs_are_refused_with_pointers() {
     let doc = serde_json::json!({"model": {"kind": "matrices", "coordinates": ["x"],
         "M": [[1.0]], "F": [[0.1]], "K": [[1.0]]}, "nonlinear": {}});
     let err = pipeline::prepare_bytes(&serde_json::to_vec(&doc).unwrap(), &Limits::default())
-        .err()
-        .expect("refused");
+        .expect_err("refused");
     assert!(err.violations().iter().any(|v| v.pointer == "/nonlinear"));
     // Criteria on the nonlinear model without it.
     let mut doc = serde_json::to_value(paper(80.0)).unwrap();
     doc["criteria"] = serde_json::json!({"no_tipping": true});
     let err = pipeline::prepare_bytes(&serde_json::to_vec(&doc).unwrap(), &Limits::default())
-        .err()
-        .expect("refused");
+        .expect_err("refused");
     assert!(err
         .violations()
         .iter()
@@ -511,8 +519,7 @@ fn hostile_nonlinear_inputs_are_refused_with_pointers() {
         let mut doc = serde_json::to_value(paper(80.0)).unwrap();
         doc[field] = serde_json::json!(value);
         let err = critical::prepare(&serde_json::to_vec(&doc).unwrap(), &Limits::default())
-            .err()
-            .expect("refused");
+            .expect_err("refused");
         assert!(
             err.violations().iter().any(|v| v.pointer == "/max_scale"),
             "{value}"

@@ -16,6 +16,9 @@ use crate::error::{Checker, Violation};
 use crate::model::excavator::{Attachment, ExcavatorModel, LinkSide, Payload};
 use num_dual::DualNum;
 
+/// Every mass point (m, position) and the three cylinder lengths at one q.
+pub type MassesAndLengths<D> = (Vec<(f64, P<D>)>, [D; 3]);
+
 /// Standard gravity [m/s²].
 pub const G: f64 = 9.81;
 
@@ -330,7 +333,7 @@ impl Chain {
 
     /// Every mass point (as [`Chain::masses`]) and the three cylinder lengths at q, from one
     /// evaluation of the frames (the nonlinear model needs both at every step).
-    pub fn masses_and_lengths<D: Scalar>(&self, q: &[D; 6]) -> Option<(Vec<(f64, P<D>)>, [D; 3])> {
+    pub fn masses_and_lengths<D: Scalar>(&self, q: &[D; 6]) -> Option<MassesAndLengths<D>> {
         let f = self.frames(q);
         let mut out: Vec<(f64, P<D>)> = (0..5)
             .map(|i| (self.mass[i], Self::point(&f, i, self.t[i])))

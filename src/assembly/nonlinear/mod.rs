@@ -210,6 +210,7 @@ fn omegas(form: KineticEnergyForm) -> [[f64; NQ]; 5] {
 
 /// Solve the symmetric positive definite system A x = b on the index set `free` by
 /// Cholesky, generic over dual numbers; entries outside `free` get 0.
+#[allow(clippy::needless_range_loop)] // the textbook index form reads as the algorithm
 fn cholesky_solve<D: Scalar>(a: &[[D; NQ]; NQ], b: &[D; NQ], free: &[usize]) -> Option<[D; NQ]> {
     let n = free.len();
     let zero = D::from(0.0);
@@ -457,7 +458,10 @@ impl NonlinearModel {
                 .map_err(|_| internal("three cylinders"))?,
             chambers: chambers.try_into().map_err(|_| internal("six chambers"))?,
             shoes: [shoe(a, d_near), shoe(-a, d_far)],
-            tangential_stiffness_n_per_m: settings.tangential_stiffness_n_per_m.unwrap_or(k_o),
+            tangential_stiffness_n_per_m: settings
+                .tangential_stiffness_n_per_m
+                .or(s.tangential_stiffness_n_per_m)
+                .unwrap_or(k_o),
             friction_coefficient: settings.friction_coefficient,
             locked_joints: false,
             tipping_edge: [a + 0.5 * w, -h],
@@ -740,7 +744,7 @@ impl NonlinearModel {
                 flows[j] = ch.relief_flow(pressures[j]);
                 let m = ch.rest_volume_m3 * s.exp();
                 cavitating[j] = ch.cavitation && vol >= m;
-                potential += ch.energy(s, vol) - ch.energy(ch.rest_state(), vol0);
+                potential += cyl.count * (ch.energy(s, vol) - ch.energy(ch.rest_state(), vol0));
             }
             potential += cyl.stop_energy(c);
             stops[i] = cyl.count * cyl.stop_force(c, 0.0).abs();
