@@ -526,3 +526,33 @@ fn hostile_nonlinear_inputs_are_refused_with_pointers() {
         );
     }
 }
+
+#[test]
+fn criteria_on_the_nonlinear_model_pass_and_fail() {
+    // The paper's disturbance tips the machine: no_tipping fails, and max_lift_m fails below
+    // the lift it reaches; a disturbance below the lift-off scale passes both.
+    let mut big = paper(80.0);
+    big.nonlinear = Some(NonlinearSettings::default());
+    big.criteria = Some(excavator_dyn::model::Criteria {
+        no_tipping: Some(true),
+        max_lift_m: Some(0.01),
+        ..Default::default()
+    });
+    let (_, s) = run(big);
+    let v = s.verdict.as_ref().unwrap();
+    assert!(!v.passed);
+    let by = |n: &str| v.criteria.iter().find(|c| c.name == n).unwrap().clone();
+    assert!(!by("no_tipping").passed && by("no_tipping").value == Some(1.0));
+    let lift = nonlinear(&s).max_lift_m;
+    assert!(!by("max_lift_m").passed && by("max_lift_m").value == Some(lift));
+    let mut small = with_boom_rate(paper(80.0), -0.02);
+    small.nonlinear = Some(NonlinearSettings::default());
+    small.criteria = Some(excavator_dyn::model::Criteria {
+        no_tipping: Some(true),
+        max_lift_m: Some(0.0),
+        ..Default::default()
+    });
+    let (_, s) = run(small);
+    let v = s.verdict.as_ref().unwrap();
+    assert!(v.passed, "{v:?}");
+}

@@ -517,7 +517,7 @@ fn each_criterion_passes_and_fails_on_the_right_side_of_its_limit() {
         ] {
             let mut c = Criteria::default();
             set(&mut c, limit);
-            let v = verdict(&c, &ind, min_zeta, true);
+            let v = verdict(&c, &ind, min_zeta, true, None);
             assert_eq!(v.criteria.len(), 1, "{name}");
             let got = &v.criteria[0];
             assert_eq!(got.name, name);
@@ -536,12 +536,12 @@ fn each_criterion_passes_and_fails_on_the_right_side_of_its_limit() {
         require_stable: Some(true),
         ..Criteria::default()
     };
-    let v = verdict(&flags, &ind, min_zeta, true);
+    let v = verdict(&flags, &ind, min_zeta, true, None);
     let by = |n: &str| v.criteria.iter().find(|c| c.name == n).unwrap().clone();
     assert!(!by("no_lift_off").passed && by("no_lift_off").value == Some(1.0));
     assert!(by("require_stable").passed && by("require_stable").value == Some(0.0));
     assert!(!v.passed, "one failed criterion fails the verdict");
-    let v = verdict(&flags, &ind, min_zeta, false);
+    let v = verdict(&flags, &ind, min_zeta, false, None);
     assert!(
         !v.criteria
             .iter()
@@ -555,7 +555,7 @@ fn each_criterion_passes_and_fails_on_the_right_side_of_its_limit() {
         require_stable: Some(false),
         ..Criteria::default()
     };
-    let v = verdict(&off, &ind, min_zeta, false);
+    let v = verdict(&off, &ind, min_zeta, false, None);
     assert!(v.criteria.is_empty() && v.passed);
 }
 
