@@ -152,9 +152,14 @@ pub async fn critical(
 ) -> Result<Response, ApiError> {
     let format = media::negotiate(headers.get(header::ACCEPT), STUDY_FORMATS)?;
     let limits = state.config.limits.clone();
-    let prepared = blocking(move || crate::critical::prepare(&body, &limits))
-        .await?
-        .map_err(ApiError::from)?;
+    let budget = Budget::new(&state);
+    let prepared = blocking(move || {
+        let _parsing = budget.reserve(crate::budget::parse_bytes(body.len()))?;
+        // An excavator: a 6- or 7-DOF assembly and the nonlinear model beside it.
+        let _assembly = budget.reserve(crate::budget::assembly_bytes(7))?;
+        crate::critical::prepare(&body, &limits).map_err(ApiError::from)
+    })
+    .await??;
     let held = permits(&state, 1)?;
     Ok(respond(&state, held, format, move |_, control, sink| {
         prepared.run(control, sink)
