@@ -556,3 +556,28 @@ fn criteria_on_the_nonlinear_model_pass_and_fail() {
     let v = s.verdict.as_ref().unwrap();
     assert!(v.passed, "{v:?}");
 }
+
+/// The shipped `api/examples/excavator-16t-nonlinear.json` is the default request plus
+/// `"nonlinear": {}` and the `no_tipping` criterion, and its verdict is the summary's
+/// `tipped`.
+#[test]
+fn the_shipped_nonlinear_example_is_the_default_request_with_the_nonlinear_model() {
+    let shipped = RunRequest::parse(include_bytes!(
+        "../api/examples/excavator-16t-nonlinear.json"
+    ))
+    .expect("parses");
+    let mut expected = paper(80.0);
+    expected.nonlinear = Some(NonlinearSettings::default());
+    expected.criteria = Some(excavator_dyn::model::Criteria {
+        no_tipping: Some(true),
+        ..Default::default()
+    });
+    assert_eq!(shipped, expected);
+
+    let (_, summary) = run(shipped);
+    let tipped = nonlinear(&summary).tipped;
+    let verdict = summary.verdict.clone().expect("verdict");
+    assert_eq!(verdict.criteria.len(), 1);
+    assert_eq!(verdict.criteria[0].name, "no_tipping");
+    assert_eq!(verdict.passed, !tipped, "{verdict:?}");
+}
