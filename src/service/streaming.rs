@@ -487,13 +487,16 @@ mod tests {
         assert!(wait_idle(&metrics).await, "the computation kept running");
         let text = metrics.render();
         assert!(text.contains("outcome=\"cancelled\"} 1"), "{text}");
-        // Stopped where the reader left: at most the first chunk and the full channel.
+        // Stopped where the reader left: the first chunk, the full channel (4 batches of
+        // 64) and what the encoder and the body had in flight when it was dropped — a few
+        // batches more under load (10 measured) — but nowhere near the job's ENDLESS
+        // samples, which a broken cancellation would stream.
         let streamed: f64 = text
             .lines()
             .find_map(|l| l.strip_prefix("excavator_dyn_samples_streamed_total "))
             .and_then(|v| v.parse().ok())
             .expect("the samples counter");
-        assert!(streamed <= 6.0 * 64.0, "{streamed} samples streamed");
+        assert!(streamed <= 32.0 * 64.0, "{streamed} samples streamed");
     }
 
     #[tokio::test]
