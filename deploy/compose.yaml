@@ -22,6 +22,7 @@ services:
       EXCAVATOR_DYN_MAX_WALL_TIME_S: "60"
       EXCAVATOR_DYN_MAX_CONCURRENT_RUNS: "2"
       EXCAVATOR_DYN_DRAIN_TIMEOUT_S: "20"
+      EXCAVATOR_DYN_DRAIN_GRACE_S: "0"
       EXCAVATOR_DYN_MAX_T_END_S: "3600"
       # From the shell or an .env file beside this one, comma-separated; empty (the
       # default here) means no API key and no CORS origin: the service drops empty entries.

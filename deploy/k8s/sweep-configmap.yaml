@@ -112,7 +112,8 @@ data:
                     ]
                   }
                 }
-              }
+              },
+              "relief_pa": 34300000.0
             },
             "stick": {
               "bore_m": 0.12,
@@ -143,7 +144,8 @@ data:
                     ]
                   }
                 }
-              }
+              },
+              "relief_pa": 34300000.0
             },
             "bucket": {
               "bore_m": 0.1,
@@ -184,13 +186,15 @@ data:
                   },
                   "j_side": "left"
                 }
-              }
+              },
+              "relief_pa": 34300000.0
             }
           },
           "slew": {
             "displacement_m3_per_rad": 0.001906,
             "duct_volume_m3": 0.002,
-            "damping_nms_per_rad": 20000.0
+            "damping_nms_per_rad": 20000.0,
+            "relief_pa": 22550000.0
           },
           "support": {
             "gauge_m": 1.99,
@@ -225,6 +229,7 @@ data:
             "/cylinders/boom/dead_volume_rod_m3": "[EST]",
             "/cylinders/boom/mass_kg": "[DER] 0: the 136 kg per cylinder is already split between L2 and L3 (docs/model.md §2, no double counting)",
             "/cylinders/boom/piston_length_m": "[EST]",
+            "/cylinders/boom/relief_pa": "[PUB] main relief 34.3 MPa, the pressure the published digging forces are rated at (Cat 315C), used for both port reliefs",
             "/cylinders/boom/rod_m": "[EST]",
             "/cylinders/bucket/attachment": "[EST] four-bar linkage giving c5 = 2.109 m at the pose; J on the outer (+z, left of G→K) side",
             "/cylinders/bucket/bore_m": "[PUB] Cat 315C bucket cylinder bore 100 mm",
@@ -237,6 +242,7 @@ data:
             "/cylinders/bucket/dead_volume_rod_m3": "[EST]",
             "/cylinders/bucket/mass_kg": "[DER] 0: the 124 kg cylinder is in the member masses",
             "/cylinders/bucket/piston_length_m": "[EST]",
+            "/cylinders/bucket/relief_pa": "[PUB] as the boom's",
             "/cylinders/bucket/rod_m": "[EST]",
             "/cylinders/stick/attachment": "[EST] pins giving c4 = 1.981 m at the pose",
             "/cylinders/stick/bore_m": "[PUB] Cat 315C stick cylinder bore 120 mm",
@@ -249,6 +255,7 @@ data:
             "/cylinders/stick/dead_volume_rod_m3": "[EST]",
             "/cylinders/stick/mass_kg": "[DER] 0: the 217 kg cylinder is in the member masses",
             "/cylinders/stick/piston_length_m": "[EST]",
+            "/cylinders/stick/relief_pa": "[PUB] as the boom's",
             "/cylinders/stick/rod_m": "[EST]",
             "/kinetic_energy": "[EST] rigid-body form, docs/model.md §2 (docs/model.md §9.5.1)",
             "/members/0/j_y_kg_m2": "[EST] undercarriage about its longitudinal axis",
@@ -281,6 +288,7 @@ data:
             "/slew/damping_nms_per_rad": "[EST]",
             "/slew/displacement_m3_per_rad": "[DER] swing torque 42 980 N·m / swing relief 22.55 MPa (Cat 315C)",
             "/slew/duct_volume_m3": "[EST] V21 = V22",
+            "/slew/relief_pa": "[PUB] swing relief 22.55 MPa (Cat 315C)",
             "/support/bearing_length_m": "[DER] W/(2 b p) = 16 090·9.81/(2·0.5·50 000 Pa ground pressure)",
             "/support/centre_height_m": "[EST] L1 mass centre above ground",
             "/support/damping_modulus_s": "[PUB] paper Table 1",
