@@ -581,3 +581,121 @@ fn the_shipped_nonlinear_example_is_the_default_request_with_the_nonlinear_model
     assert_eq!(verdict.criteria[0].name, "no_tipping");
     assert_eq!(verdict.passed, !tipped, "{verdict:?}");
 }
+
+/// What one integration of the paper's machine gives, for the regularization study.
+#[derive(Debug, Clone, Copy)]
+struct Outline {
+    lift_off_s: Option<f64>,
+    tipping_s: Option<f64>,
+    max_lift_m: f64,
+    max_pressure_pa: f64,
+    max_slide_m: f64,
+}
+
+fn outline(rate: f64, relaxation_s: f64, relief_gain_factor: f64) -> Outline {
+    let req = paper(80.0);
+    let asm = assembly::assemble(&req.model, &Limits::default()).unwrap();
+    let Model::Excavator(m) = &req.model else {
+        unreachable!()
+    };
+    let settings = NonlinearSettings::default();
+    let mut nl =
+        NonlinearModel::new(m, asm.excavator.as_ref().unwrap(), &settings, "/model").unwrap();
+    nl.friction_relaxation_s = relaxation_s;
+    for c in nl.chambers.iter_mut() {
+        c.relief_gain *= relief_gain_factor;
+    }
+    let mut v0 = [0.0; NQ];
+    v0[3] = rate;
+    let y0 = nl.initial_state(&[0.0; NQ], &v0);
+    let mut o = Outline {
+        lift_off_s: None,
+        tipping_s: None,
+        max_lift_m: 0.0,
+        max_pressure_pa: 0.0,
+        max_slide_m: 0.0,
+    };
+    let tol = Tolerances {
+        rtol: 1e-9,
+        atol: 1e-12,
+    };
+    integrate_until(&nl, &y0, tol, 4.0, 5_000_000, &mut |t, y| {
+        let ob = nl.observe(y).unwrap();
+        if ob.far_lifted() && o.lift_off_s.is_none() {
+            o.lift_off_s = Some(t);
+        }
+        o.max_lift_m = o.max_lift_m.max(ob.far_lift_m());
+        o.max_pressure_pa = ob
+            .pressures_pa
+            .iter()
+            .fold(o.max_pressure_pa, |a, p| a.max(*p));
+        o.max_slide_m = o.max_slide_m.max(ob.q[0].abs());
+        if ob.tipped() {
+            o.tipping_s = Some(t);
+        }
+        ob.tipped()
+    })
+    .unwrap();
+    o
+}
+
+#[test]
+fn the_regularizations_change_no_reported_number_that_matters() {
+    // docs/model.md §10: two laws are regularized rather than switched. A sliding shoe's
+    // anchor relaxes with τ = 1 ms (elasto-plastic friction), and a relief valve's flow grows
+    // linearly over 10 % of its setting. Ten times sharper (τ = 0.1 ms; 1 % override) must
+    // leave what a user reads (lift-off and tipping instants, lift, peak pressure, slide) within
+    // 1 %, at a rate that rocks the machine and at the paper's, which tips it. Measured: τ
+    // moves the tipping instant by 1e-4 relative and the lift by 5e-8; the 1 % override moves
+    // the tipping instant by 0.3 % and the lift by 0.2 %, and lowers the peak pressure from
+    // 1.8 % above the setting to 0.2 %.
+    for rate in [-1.0, -2.0] {
+        let base = outline(rate, 1e-3, 1.0);
+        let sharp_friction = outline(rate, 1e-4, 1.0);
+        let sharp_relief = outline(rate, 1e-3, 10.0);
+        println!("θ̇3 = {rate} rad/s: base {base:?}\n  τ = 0.1 ms {sharp_friction:?}\n  1 % override {sharp_relief:?}");
+        let rel = |a: f64, b: f64| (a - b).abs() / a.abs().max(b.abs());
+        for (what, v) in [
+            ("τ = 0.1 ms", sharp_friction),
+            ("1 % override", sharp_relief),
+        ] {
+            assert_eq!(
+                base.tipping_s.is_some(),
+                v.tipping_s.is_some(),
+                "{what}: the verdict"
+            );
+            if let (Some(a), Some(b)) = (base.tipping_s, v.tipping_s) {
+                assert!(rel(a, b) < 0.01, "{what}: tipping at {a} vs {b} s");
+            }
+            let (a, b) = (base.lift_off_s.unwrap(), v.lift_off_s.unwrap());
+            assert!((a - b).abs() < 1e-4, "{what}: lift-off at {a} vs {b} s");
+            if base.tipping_s.is_none() {
+                assert!(
+                    rel(base.max_lift_m, v.max_lift_m) < 0.01,
+                    "{what}: lift {} vs {} m",
+                    base.max_lift_m,
+                    v.max_lift_m
+                );
+            }
+            assert!(
+                rel(base.max_slide_m, v.max_slide_m) < 0.01,
+                "{what}: slide {} vs {} m",
+                base.max_slide_m,
+                v.max_slide_m
+            );
+        }
+        // The override sets the peak pressure: 10 % of the setting at the valve's rated flow,
+        // 1 % with the sharper valve; both stay below the setting plus that band.
+        let relief = 34.3e6;
+        assert!(
+            base.max_pressure_pa <= relief * 1.15,
+            "{}",
+            base.max_pressure_pa
+        );
+        assert!(
+            sharp_relief.max_pressure_pa <= relief * 1.015,
+            "{}",
+            sharp_relief.max_pressure_pa
+        );
+    }
+}

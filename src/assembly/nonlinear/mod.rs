@@ -151,6 +151,9 @@ pub struct NonlinearModel {
     pub shoes: [Shoe; 2],
     pub tangential_stiffness_n_per_m: f64,
     pub friction_coefficient: f64,
+    /// Relaxation time of the sliding anchors [s] (`FRICTION_RELAXATION_S`; a field so
+    /// that its effect can be measured).
+    pub friction_relaxation_s: f64,
     /// Joints θ3…θ5 held fixed (the rigid-block limit): only x1, z1, θ1 move.
     pub locked_joints: bool,
     pub total_mass_kg: f64,
@@ -463,6 +466,7 @@ impl NonlinearModel {
                 .or(s.tangential_stiffness_n_per_m)
                 .unwrap_or(k_o),
             friction_coefficient: settings.friction_coefficient,
+            friction_relaxation_s: FRICTION_RELAXATION_S,
             locked_joints: false,
             tipping_edge: [a + 0.5 * w, -h],
             rest_gravity_j: 0.0,
@@ -610,7 +614,7 @@ impl NonlinearModel {
                     stretch
                 };
                 fx = -held * kt;
-                anchor_rates[i] = (stretch - held) * (1.0 / FRICTION_RELAXATION_S);
+                anchor_rates[i] = (stretch - held) * (1.0 / self.friction_relaxation_s);
             }
             force[0] += fx;
             force[1] += n;
