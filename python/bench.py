@@ -17,8 +17,13 @@ max |q − q_ref| / max |q_ref| against the expm propagation.
     pip install ./python scipy && python3 python/bench.py
 """
 import argparse
+import os
 import statistics
 import time
+
+# 12 × 12 matrices: BLAS threads only spin between the products (and take a core from
+# whatever runs next); one thread for NumPy's and SciPy's linear algebra.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 from scipy.integrate import solve_ivp

@@ -149,12 +149,16 @@ class _Result:
 
     def _header(self, name: str) -> Dict[str, Any]:
         """A header event: waits only until it exists."""
+        cache = self.__dict__.setdefault("_headers", {})
+        if name in cache:
+            return cache[name]
         i = 0
         while True:
             ev = self._source.get(i)
             if ev is None:
                 break
             if ev.get("event") == name:
+                cache[name] = ev
                 return ev
             if ev.get("event") not in ("run", "system", "modes", "static", "sweep",
                                        "measurement", "critical"):

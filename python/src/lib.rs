@@ -14,7 +14,7 @@
 
 use excavator_dyn::critical::{self, CriticalStreamEvent};
 use excavator_dyn::error::InputError;
-use excavator_dyn::events::Event;
+use excavator_dyn::events::{Event, SampleEvent};
 use excavator_dyn::measure::{MeasureEvent, PreparedMeasurement};
 use excavator_dyn::model::Limits;
 use excavator_dyn::pipeline::{self, Control, Outcome};
@@ -22,6 +22,7 @@ use excavator_dyn::problem::Problem;
 use excavator_dyn::sweep::{self, SweepEvent};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
+use serde::Serialize;
 use std::ops::ControlFlow;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -31,19 +32,39 @@ use std::time::{Duration, Instant};
 /// How often a waiting Python thread checks for signals (Ctrl-C).
 const POLL: Duration = Duration::from_millis(20);
 
-/// One event of any of the streams.
+/// One event of any of the streams. Samples are stored as they come; the few large
+/// events (headers, summaries: up to a few hundred bytes inline) are boxed, so that a
+/// long run's log costs what its samples do.
 enum Item {
-    Run(Event),
-    Sweep(SweepEvent),
+    Sample(SampleEvent),
+    Run(Box<Event>),
+    Sweep(Box<SweepEvent>),
     Measure(MeasureEvent),
-    Critical(CriticalStreamEvent),
+    Critical(Box<CriticalStreamEvent>),
+}
+
+impl Item {
+    fn of_run(e: Event) -> Item {
+        match e {
+            Event::Sample(s) => Item::Sample(s),
+            other => Item::Run(Box::new(other)),
+        }
+    }
+}
+
+/// A run's sample as `Event::Sample` writes it (`"event": "sample"` first).
+#[derive(Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+enum SampleLine<'a> {
+    Sample(&'a SampleEvent),
 }
 
 impl Item {
     fn name(&self) -> &'static str {
         match self {
+            Item::Sample(_) => "sample",
             Item::Run(e) => e.name(),
-            Item::Sweep(e) => match e {
+            Item::Sweep(e) => match &**e {
                 SweepEvent::Sweep(_) => "sweep",
                 SweepEvent::Case(_) => "case",
                 SweepEvent::SweepSummary(_) => "sweep_summary",
@@ -54,7 +75,7 @@ impl Item {
                 MeasureEvent::Sample(_) => "sample",
                 MeasureEvent::Summary(_) => "summary",
             },
-            Item::Critical(e) => match e {
+            Item::Critical(e) => match &**e {
                 CriticalStreamEvent::Critical(_) => "critical",
                 CriticalStreamEvent::Probe(_) => "probe",
                 CriticalStreamEvent::CriticalSummary(_) => "critical_summary",
@@ -66,6 +87,7 @@ impl Item {
     /// The event as the CLI writes it (one NDJSON line, without the newline).
     fn to_json(&self) -> String {
         let text = match self {
+            Item::Sample(e) => serde_json::to_string(&SampleLine::Sample(e)),
             Item::Run(e) => serde_json::to_string(e),
             Item::Sweep(e) => serde_json::to_string(e),
             Item::Measure(e) => serde_json::to_string(e),
@@ -176,8 +198,13 @@ impl Drop for Stream {
 /// A prepared computation, ready to run on its own thread.
 type Job = Box<dyn FnOnce(&Control, &mut dyn FnMut(Item) -> ControlFlow<()>) -> Outcome + Send>;
 
-fn spawn(job: Job, control: Control) -> PyResult<Stream> {
+/// A job, its control, and how many events it will log (room reserved at once, so that
+/// the log does not move while it grows).
+type Started = (Job, Control, usize);
+
+fn spawn((job, control, events): Started) -> PyResult<Stream> {
     let shared = Arc::new(Shared::default());
+    shared.lock().items.reserve(events);
     let cancel = Arc::clone(&control.cancel);
     let log = Arc::clone(&shared);
     std::thread::Builder::new()
@@ -216,31 +243,35 @@ fn problem_json(e: &InputError) -> String {
 }
 
 /// Prepare `body` as a request of `kind` and start it, exactly as the CLI does.
-fn prepare(kind: &str, body: &[u8], workers: usize) -> Result<Option<(Job, Control)>, String> {
+fn prepare(kind: &str, body: &[u8], workers: usize) -> Result<Option<Started>, String> {
     let limits = Limits::default();
     let unknown = || format!("unknown kind {kind:?}");
-    let result: Result<Option<(Job, Control)>, InputError> = match kind {
+    let result: Result<Option<Started>, InputError> = match kind {
         "run" | "modes" | "validate" => pipeline::prepare_bytes(body, &limits).map(|p| {
             let control = Control::new(p.limits.max_wall_time_s);
+            let events = p.samples() + 8;
             let job: Job = match kind {
-                "run" => Box::new(move |c, sink| p.run(c, &mut |e| sink(Item::Run(e)))),
-                "modes" => Box::new(move |_, sink| p.modes(&mut |e| sink(Item::Run(e)))),
+                "run" => Box::new(move |c, sink| p.run(c, &mut |e| sink(Item::of_run(e)))),
+                "modes" => Box::new(move |_, sink| p.modes(&mut |e| sink(Item::of_run(e)))),
                 _ => return None,
             };
-            Some((job, control))
+            Some((job, control, events))
         }),
         "sweep" => sweep::prepare(body, &limits, None).map(|s| {
+            let events = s.case_count() + 2;
             let job: Job =
-                Box::new(move |c, sink| s.run(workers, c, &mut |e| sink(Item::Sweep(e))));
-            Some((job, Control::unlimited()))
+                Box::new(move |c, sink| s.run(workers, c, &mut |e| sink(Item::Sweep(Box::new(e)))));
+            Some((job, Control::unlimited(), events))
         }),
         "measure" => PreparedMeasurement::parse(body, &limits).map(|m| {
+            let events = m.series.t.len() + 2;
             let job: Job = Box::new(move |_, sink| m.run(&mut |e| sink(Item::Measure(e))));
-            Some((job, Control::unlimited()))
+            Some((job, Control::unlimited(), events))
         }),
         "critical" => critical::prepare(body, &limits).map(|s| {
-            let job: Job = Box::new(move |c, sink| s.run(c, &mut |e| sink(Item::Critical(e))));
-            Some((job, Control::unlimited()))
+            let job: Job =
+                Box::new(move |c, sink| s.run(c, &mut |e| sink(Item::Critical(Box::new(e)))));
+            Some((job, Control::unlimited(), 32))
         }),
         _ => return Err(unknown()),
     };
@@ -268,7 +299,7 @@ fn start(
         }
         Err(problem) => Ok((None, Some(problem))),
         Ok(None) => Ok((None, None)),
-        Ok(Some((job, control))) => Ok((Some(spawn(job, control)?), None)),
+        Ok(Some(started)) => Ok((Some(spawn(started)?), None)),
     }
 }
 
@@ -394,8 +425,12 @@ impl Stream {
             let mut has_nonlinear = false;
             for item in &log.items {
                 match item {
-                    Item::Run(Event::Run(r)) => has_nonlinear = r.nonlinear.is_some(),
-                    Item::Run(Event::Sample(s)) => {
+                    Item::Run(e) => {
+                        if let Event::Run(r) = e.as_ref() {
+                            has_nonlinear = r.nonlinear.is_some();
+                        }
+                    }
+                    Item::Sample(s) => {
                         let row = t.len();
                         t.push(s.t);
                         let n = s.exact.len();
