@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import http.client
 import json
+import time
 import urllib.parse
 from typing import Any, Dict, List, Optional, Tuple, Union
 
@@ -132,10 +133,14 @@ class Client:
     """excavator-dyn against its HTTP service at ``base_url`` (e.g.
     ``http://127.0.0.1:8080``), with the same methods and results as the module's
     functions. ``api_key`` is sent as ``Authorization: Bearer``; ``timeout`` [s] bounds
-    each socket operation."""
+    each socket operation. A service at capacity answers 503 at once with
+    ``Retry-After``: the client tries again up to ``retries`` times, waiting what the
+    service asks (at most ``max_retry_wait`` s each time), then raises the 503's
+    :class:`ProblemError`."""
 
     def __init__(self, base_url: str, api_key: Optional[str] = None,
-                 timeout: Optional[float] = 300.0) -> None:
+                 timeout: Optional[float] = 300.0, retries: int = 2,
+                 max_retry_wait: float = 1.0) -> None:
         parts = urllib.parse.urlsplit(base_url)
         if parts.scheme not in ("http", "https") or not parts.hostname:
             raise ValueError(f"base_url must be http(s)://host[:port], got {base_url!r}")
@@ -146,6 +151,8 @@ class Client:
         self._prefix = parts.path.rstrip("/")
         self.api_key = api_key
         self.timeout = timeout
+        self.retries = max(0, int(retries))
+        self.max_retry_wait = max(0.0, float(max_retry_wait))
 
     def __repr__(self) -> str:
         return f"Client({self.base_url!r})"
@@ -163,19 +170,32 @@ class Client:
         return h
 
     def _request(self, method: str, path: str, body: Optional[bytes], accept: str):
-        conn = self._connection()
-        try:
-            conn.request(method, self._prefix + path, body=body,
-                         headers=self._headers(accept, body is not None))
-            response = conn.getresponse()
-        except OSError as e:
-            conn.close()
-            raise ServiceError(f"cannot reach {self.base_url}: {e}") from e
-        if response.status >= 400:
+        attempt = 0
+        while True:
+            conn = self._connection()
+            try:
+                conn.request(method, self._prefix + path, body=body,
+                             headers=self._headers(accept, body is not None))
+                response = conn.getresponse()
+            except OSError as e:
+                conn.close()
+                raise ServiceError(f"cannot reach {self.base_url}: {e}") from e
+            if response.status < 400:
+                return conn, response
             data = response.read()
             conn.close()
+            if response.status == 503 and attempt < self.retries:
+                attempt += 1
+                time.sleep(self._retry_wait(response.headers.get("Retry-After"), attempt))
+                continue
             raise _error_from(response.status, response.headers, data)
-        return conn, response
+
+    def _retry_wait(self, header: Optional[str], attempt: int) -> float:
+        try:
+            asked = float(header) if header is not None else 0.05 * 2 ** attempt
+        except ValueError:
+            asked = 0.05 * 2 ** attempt
+        return min(max(asked, 0.0), self.max_retry_wait)
 
     def _get_json(self, path: str) -> Any:
         conn, response = self._request("GET", path, None, "application/json")

@@ -44,11 +44,10 @@ def cli(binary, tmp_path_factory):
     return run
 
 
-@pytest.fixture(scope="session")
-def server(binary):
-    """`excavator-dyn serve` on a free loopback port, its base URL; stopped at the end."""
+def start_server(binary, *args):
+    """`excavator-dyn serve` on a free loopback port: (base URL, process)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("EXCAVATOR_DYN_") and k != "RUST_LOG"}
-    proc = subprocess.Popen([binary, "serve", "--addr", "127.0.0.1:0"], stdin=subprocess.DEVNULL,
+    proc = subprocess.Popen([binary, "serve", "--addr", "127.0.0.1:0", *args], stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
     found = {}
     ready = threading.Event()
@@ -66,12 +65,31 @@ def server(binary):
     if not ready.wait(30) or "addr" not in found:
         proc.kill()
         pytest.fail("the server did not log its address")
-    yield f"http://{found['addr']}"
+    return f"http://{found['addr']}", proc
+
+
+def stop_server(proc):
     proc.terminate()
     try:
         proc.wait(15)
     except subprocess.TimeoutExpired:
         proc.kill()
+
+
+@pytest.fixture(scope="session")
+def server(binary):
+    """The release server on a free loopback port, its base URL; stopped at the end."""
+    url, proc = start_server(binary)
+    yield url
+    stop_server(proc)
+
+
+@pytest.fixture
+def one_slot_server(binary):
+    """A server with a single run slot."""
+    url, proc = start_server(binary, "--max-concurrent-runs", "1")
+    yield url
+    stop_server(proc)
 
 
 def chain(n, t_end, rtol=1e-8, interval=0.005):

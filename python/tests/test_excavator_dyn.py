@@ -356,3 +356,19 @@ def test_the_gil_is_free_while_a_thread_waits_for_its_run(make_chain):
     waiting.join(5.0)
     assert not waiting.is_alive() and r.status == "cancelled"
     assert ticks > 1000, ticks
+
+
+def test_client_at_capacity_retries_then_raises_503(one_slot_server, make_chain):
+    busy = ed.Client(one_slot_server).run(make_chain(60, 100.0, rtol=1e-10))
+    assert next(e for e in busy.events if e["event"] == "sample")
+    with pytest.raises(ed.ProblemError) as info:
+        ed.Client(one_slot_server, retries=0).run(ed.example(80))
+    assert info.value.status == 503
+    t0 = time.monotonic()
+    with pytest.raises(ed.ProblemError) as info:
+        ed.Client(one_slot_server, retries=2, max_retry_wait=0.1).run(ed.example(80))
+    assert info.value.status == 503 and time.monotonic() - t0 >= 0.2
+    # The slot frees once the busy run is cancelled: a client that retries gets in.
+    busy.cancel()
+    r = ed.Client(one_slot_server, retries=5, max_retry_wait=0.2).run(ed.example(80))
+    assert r.summary["samples"] == 2001
