@@ -372,3 +372,21 @@ def test_client_at_capacity_retries_then_raises_503(one_slot_server, make_chain)
     busy.cancel()
     r = ed.Client(one_slot_server, retries=5, max_retry_wait=0.2).run(ed.example(80))
     assert r.summary["samples"] == 2001
+
+
+def test_dropping_a_result_cancels_its_run(make_chain):
+    """Nobody can read the events any more: the computation stops (this process's CPU
+    time stands still afterwards, while it grew during the run)."""
+    import gc
+    r = ed.run(make_chain(60, 100.0, rtol=1e-10))
+    assert wait_for(lambda: len(r._source) > 10, 30.0)
+    c0 = time.process_time()
+    time.sleep(0.3)
+    running = time.process_time() - c0
+    del r
+    gc.collect()
+    time.sleep(0.1)  # the run notices at its next sample
+    c0 = time.process_time()
+    time.sleep(0.3)
+    after = time.process_time() - c0
+    assert running > 0.01 and after < 0.2 * running, (running, after)
