@@ -14,7 +14,7 @@ Times are the best of `--repeat` (the runs are short: the minimum is the least d
 by other work on the machine); the median is printed beside it. Errors are
 max |q − q_ref| / max |q_ref| against the expm propagation.
 
-    pip install ./python scipy && python3 python/bench.py
+    pip install ./python scipy && python3 bench/python_vs_scipy.py
 """
 import argparse
 import os
