@@ -3,7 +3,9 @@
 //! fails part-way). Each event is one JSON object with an `event` tag.
 
 use crate::analysis::{ComplexMode, NormalMode};
-use crate::assembly::{Chamber, Derived, GroundSprings, OilProperties, StaticReactions};
+use crate::assembly::{
+    Chamber, Derived, GroundSprings, OilProperties, PoseGeometry, StaticReactions,
+};
 use crate::model::matrices::Matrix;
 use crate::model::{DirectSettings, InitialConditions, Sampling};
 use crate::solutions::direct::DirectStats;
@@ -149,6 +151,9 @@ pub struct StaticEvent {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ground: Option<GroundSprings>,
     pub chambers: Vec<Chamber>,
+    /// The machine at rest in the X-Z plane, from the model's own kinematics (excavator).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub geometry: Option<PoseGeometry>,
 }
 
 /// One output time.
@@ -164,6 +169,9 @@ pub struct SampleEvent {
     /// Far-track reaction [N] from the exact solution (excavator).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub far_track_n: Option<f64>,
+    /// Near-track reaction [N] from the exact solution (excavator).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub near_track_n: Option<f64>,
     /// The nonlinear model at this time, when the request asked for it (absent after its
     /// integration ended early: see `summary.nonlinear.integration_ended_s`).
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -273,11 +273,13 @@ impl Prepared {
                 reactions: Some(x.statics.clone()),
                 ground: Some(x.ground.clone()),
                 chambers: x.chambers.clone(),
+                geometry: Some(x.geometry.clone()),
             },
             None => StaticEvent {
                 reactions: None,
                 ground: None,
                 chambers: Vec::new(),
+                geometry: None,
             },
         }
     }
@@ -475,7 +477,7 @@ impl Prepared {
             let after_classical = Instant::now();
             sample_timings.classical_s += (after_classical - after_exact).as_secs_f64();
             let direct_q = direct_y.map(|y| &y[..n]);
-            let far = indicators.push(t, &state, direct_q, &q_classical);
+            let tracks = indicators.push(t, &state, direct_q, &q_classical);
             let after_indicators = Instant::now();
             sample_timings.indicators_s += (after_indicators - after_classical).as_secs_f64();
             let nl_sample = match nonlinear.as_mut() {
@@ -494,7 +496,8 @@ impl Prepared {
                 t,
                 exact: state[..n].to_vec(),
                 direct: direct_q.map(|q| q.to_vec()),
-                far_track_n: far,
+                far_track_n: tracks.map(|(_, far)| far),
+                near_track_n: tracks.map(|(near, _)| near),
                 nonlinear: nl_sample,
             });
             let sent = sink(ev);

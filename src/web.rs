@@ -1,6 +1,8 @@
 //! The web page at `GET /`: one HTML page, its scripts and styles, and the vendored uPlot,
 //! all embedded in the binary (no CDN, no build step at run time). The page talks to the
-//! same public API as every other client (`/v1/examples`, `/v1/runs`, `/v1/validate`).
+//! same public API as every other client (`/v1/examples`, `/v1/runs`, `/v1/validate`,
+//! `/v1/sweeps`, `/v1/critical`). Each concern of the page is an ES module of its own
+//! (`app.js` wires them); every module is listed here.
 //!
 //! Caching: the page's own files keep stable names, so they are served with an `ETag`
 //! (SHA-256 of the embedded bytes) and `Cache-Control: no-cache`: a browser revalidates
@@ -63,6 +65,71 @@ static ASSETS: &[Asset] = &[
     ),
     asset!(
         "fields.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "dom.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "state.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "run.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "form.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "problems.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "stream.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "tables.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "kinematics.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "machine.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "history.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "sweep.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "exports.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "worker.js",
         "text/javascript; charset=utf-8",
         Caching::Revalidate
     ),
@@ -256,7 +323,11 @@ mod tests {
             std::str::from_utf8(ASSETS[i].bytes).expect("utf-8")
         };
         let html = text("index.html");
-        let app = text("app.js");
+        let scripts: Vec<&str> = ASSETS
+            .iter()
+            .filter(|a| a.path.ends_with(".js") && !a.path.starts_with(UPLOT))
+            .map(|a| text(a.path))
+            .collect();
         for a in ASSETS.iter().filter(|a| a.path != "index.html") {
             let r = get(&base, &format!("/assets/{}", a.path), None).await;
             assert_eq!(r.status(), StatusCode::OK, "{}", a.path);
@@ -266,7 +337,10 @@ mod tests {
             assert_eq!(immutable, a.path.starts_with(UPLOT), "{}", a.path);
             assert_eq!(r.bytes().await.expect("body").as_ref(), a.bytes);
             let used = html.contains(&format!("/assets/{}", a.path))
-                || app.contains(&format!("from \"./{}\"", a.path))
+                || scripts.iter().any(|js| {
+                    js.contains(&format!("from \"./{}\"", a.path))
+                        || js.contains(&format!("\"/assets/{}\"", a.path))
+                })
                 || a.path.ends_with("LICENSE");
             assert!(used, "{} is embedded but never loaded", a.path);
         }

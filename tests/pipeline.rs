@@ -383,3 +383,59 @@ fn the_first_exact_sample_is_the_initial_state() {
     // q = (0.01, 0), q̇ = 0: x2 exactly 0, not round-off of the modal sum.
     assert_eq!(first.exact, vec![0.01, 0.0]);
 }
+
+/// The `static` event's geometry is the model's own chain at rest, and the samples' two
+/// track reactions balance the weight: R_near + R_far = W − k_o·2θ0 − b_o·2θ̇0 (the rest
+/// state: W exactly), and their difference gives the mass centre's X back
+/// (R_near − R_far = W x_c / a at rest, docs/model.md §6.1).
+#[test]
+fn static_geometry_and_track_reactions_agree_with_the_statics() {
+    let mut request: serde_json::Value =
+        serde_json::from_str(excavator_dyn::examples::EXCAVATOR_16T_JSON).unwrap();
+    request["sampling"] = serde_json::json!({ "t_end_s": 0.2, "interval_s": 0.01 });
+    let (events, _) = run_json(&request.to_string());
+    let json: Vec<serde_json::Value> = events
+        .iter()
+        .map(|e| serde_json::to_value(e).unwrap())
+        .collect();
+    let st = json.iter().find(|e| e["event"] == "static").unwrap();
+    let g = &st["geometry"];
+    let r = &st["reactions"];
+    let w = r["weight_n"].as_f64().unwrap();
+    let a = g["half_gauge_m"].as_f64().unwrap();
+    let (near, far) = (
+        r["near_track_n"].as_f64().unwrap(),
+        r["far_track_n"].as_f64().unwrap(),
+    );
+    let xc = g["mass_centre_m"][0].as_f64().unwrap();
+    assert!((near - far - w * xc / a).abs() <= 1e-9 * w, "{g}");
+    let joints = g["joints_m"].as_array().unwrap();
+    assert_eq!(joints.len(), 6, "O1 … O5 and the tip");
+    assert_eq!(joints[0], serde_json::json!([0.0, 0.0]), "O1 is the origin");
+    let members = request["model"]["members"].as_array().unwrap();
+    for i in 0..5 {
+        let (p, q) = (&joints[i], &joints[i + 1]);
+        let len = ((q[0].as_f64().unwrap() - p[0].as_f64().unwrap()).powi(2)
+            + (q[1].as_f64().unwrap() - p[1].as_f64().unwrap()).powi(2))
+        .sqrt();
+        let s = &members[i]["s_m"];
+        let want = s[0].as_f64().unwrap().hypot(s[1].as_f64().unwrap());
+        assert!(
+            (len - want).abs() < 1e-12,
+            "member {} length {len} vs {want}",
+            i + 1
+        );
+    }
+    assert_eq!(g["cylinders"].as_array().unwrap().len(), 3);
+    assert!(
+        g["cylinders"][2]["linkage_m"].is_array(),
+        "the bucket four-bar"
+    );
+    let first = json.iter().find(|e| e["event"] == "sample").unwrap();
+    let sum = first["near_track_n"].as_f64().unwrap() + first["far_track_n"].as_f64().unwrap();
+    assert!(
+        (sum - w).abs() <= 1e-9 * w,
+        "at rest the reactions carry the weight: {sum} vs {w}"
+    );
+    assert!((first["near_track_n"].as_f64().unwrap() - near).abs() <= 1e-9 * w);
+}

@@ -346,6 +346,35 @@ async fn schema_and_physics_violations_are_422_with_pointers() {
     assert_eq!(p["errors"][0]["pointer"], "/initial/displacement/x9");
 }
 
+/// `?report=body`: a page checking as its user types gets 200 with the verdict and the
+/// same problem a run would get; the transport's own refusals keep their status.
+#[tokio::test]
+async fn validate_reports_in_the_body_on_request() {
+    let s = start_default().await;
+    let r = s.post("/v1/validate?report=body", &small(), None).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.json::<Value>().await.unwrap(), json!({ "valid": true }));
+    let mut negative = small();
+    negative["sampling"]["interval_s"] = json!(-0.01);
+    let refused = problem(s.post("/v1/validate", &negative, None).await, 422).await;
+    let r = s.post("/v1/validate?report=body", &negative, None).await;
+    assert_eq!(r.status(), StatusCode::OK);
+    let report = r.json::<Value>().await.unwrap();
+    assert_eq!(report["valid"], false);
+    assert_eq!(
+        report["problem"], refused,
+        "the same problem as without the option"
+    );
+    let wrong_type = reqwest::Client::new()
+        .post(s.url("/v1/validate?report=body"))
+        .header("content-type", "text/plain")
+        .body("{}")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(wrong_type.status(), StatusCode::UNSUPPORTED_MEDIA_TYPE);
+}
+
 #[tokio::test]
 async fn too_many_samples_is_422_naming_the_limit() {
     let s = start(Config {

@@ -1,443 +1,43 @@
-// The page: a form and a JSON editor over one run request, a streamed run drawn as it
-// arrives, the modes and the summary, comparisons and exports. Talks only to the public
-// API: GET /v1/examples, GET /v1/examples/{name}, POST /v1/validate, POST /v1/runs.
+// The page: wires the modules together. A form and a JSON editor over one run request
+// (form.js), a streamed run drawn as it arrives (plots.js, machine.js), the tables
+// (tables.js), comparisons, history, sweeps (sweep.js) and exports (exports.js). Talks only
+// to the public API: GET /v1/examples, GET /v1/examples/{name}, POST /v1/validate,
+// POST /v1/runs, POST /v1/sweeps, POST /v1/critical.
 
-import { FIELDS, OIL, PLOTTED, DEFAULT_EXAMPLE, COMPARE_EXAMPLES } from "./fields.js";
+import { FIELDS, OIL, PLOTTED, REACTIONS, COORDINATE_NAMES, DEFAULT_EXAMPLE, COMPARE_TEMPERATURES } from "./fields.js";
+import { getAt, setAt, fmt, curlCommand, displayUnit } from "./lib.js";
+import { $, el, hook, announce, showAlert } from "./dom.js";
+import { state, shownRuns } from "./state.js";
+import { Run, nextRunNumber } from "./run.js";
+import { buildForm, fillForm, syncFromEditor, setRequest, remembered, forget } from "./form.js";
+import { clearProblems, showProblem, problemOf, cancelValidate, whereErrorsAre } from "./problems.js";
+import { TimePlot, RUN_COLOURS, LIFT_OFF_COLOUR, STATIC_COLOUR, setZoom } from "./plots.js";
+import { drawTables } from "./tables.js";
+import { MachineView } from "./machine.js";
+import { History } from "./history.js";
+import { Sweep } from "./sweep.js";
+import { streamNdjson, streamRunInWorker } from "./stream.js";
 import {
-  getAt,
-  setAt,
-  deleteAt,
-  readLines,
-  fmt,
-  inputValue,
-  displayUnit,
-  samplesCsv,
-  curlCommand,
-  partitionErrors,
-  locatePointer,
-  parseError,
-  prettyJson,
-} from "./lib.js";
-import { TimePlot, RUN_COLOURS } from "./plots.js";
+  onDownloadNdjson,
+  onDownloadCsv,
+  onDownloadRequest,
+  onCopyCurl,
+  onShare,
+  requestFromLink,
+  wireUpload,
+  plotPng,
+  plotSvg,
+  download,
+  csvText,
+  ndjsonText,
+} from "./exports.js";
 
-const $ = (id) => document.getElementById(id);
-const el = (tag, attrs = {}, ...children) => {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) {
-    if (v === undefined || v === null || v === false) continue;
-    if (k === "class") e.className = v;
-    else if (k === "text") e.textContent = v;
-    else e.setAttribute(k, v === true ? "" : v);
-  }
-  for (const c of children) if (c !== null && c !== undefined) e.append(c);
-  return e;
-};
-
-// What a test (or a curious engineer in the console) can read about the page.
-const hook = {
-  ready: false,
-  state: "loading",
-  samplesExpected: 0,
-  samplesReceived: 0,
-  samplesPlotted: 0,
-  plots: {},
-  runs: [],
-  problem: null,
-};
-window.__excavator = hook;
-
-// ------------------------------------------------------------------ runs
-
-let runCounter = 0;
-
-/** One run: the request, the raw lines (for the NDJSON download) and what they said. */
-class Run {
-  constructor(label, request) {
-    this.id = ++runCounter;
-    this.label = label;
-    this.request = request;
-    this.lines = [];
-    this.state = "running";
-    this.coordinates = [];
-    this.units = [];
-    this.expected = 0;
-    this.interval = 0;
-    this.tEnd = 0;
-    this.t = [];
-    this.exactRows = [];
-    this.directRows = [];
-    this.far = [];
-    this.plotted = {}; // coordinate name -> {exact: [], direct: []} in display units
-    this.farKn = [];
-    this.hasDirect = false;
-    this.run = this.system = this.modes = this.static = this.summary = this.error = null;
-  }
-
-  handle(ev) {
-    switch (ev.event) {
-      case "run":
-        this.run = ev;
-        this.coordinates = ev.coordinates ?? [];
-        this.expected = ev.samples ?? 0;
-        this.interval = ev.sampling?.interval_s ?? 0;
-        this.tEnd = ev.sampling?.t_end_s ?? 0;
-        this.hasDirect = (ev.direct?.method ?? "none") !== "none";
-        break;
-      case "system":
-        this.system = ev;
-        this.units = ev.units ?? [];
-        if (ev.coordinates) this.coordinates = ev.coordinates;
-        this.index = null;
-        break;
-      case "modes":
-        this.modes = ev;
-        break;
-      case "static":
-        this.static = ev;
-        break;
-      case "sample":
-        this.sample(ev);
-        break;
-      case "summary":
-        this.summary = ev;
-        this.state = "done";
-        break;
-      case "error":
-        this.error = ev;
-        this.state = "failed";
-        break;
-      default:
-        break; // events added later are kept in `lines` and otherwise ignored
-    }
-  }
-
-  sample(ev) {
-    if (!this.index) {
-      this.index = PLOTTED.map((name) => {
-        const i = this.coordinates.indexOf(name);
-        const { scale } = displayUnit(this.units[i] ?? (name === "theta0" ? "m" : "rad"));
-        this.plotted[name] = { exact: [], direct: [] };
-        return { name, i, scale };
-      });
-    }
-    this.t.push(ev.t);
-    this.exactRows.push(ev.exact);
-    this.directRows.push(ev.direct ?? null);
-    this.far.push(ev.far_track_n ?? null);
-    this.farKn.push(ev.far_track_n == null ? null : ev.far_track_n / 1000);
-    for (const { name, i, scale } of this.index) {
-      const p = this.plotted[name];
-      p.exact.push(i >= 0 ? ev.exact[i] * scale : null);
-      p.direct.push(i >= 0 && ev.direct ? ev.direct[i] * scale : null);
-    }
-  }
-
-  /** The far-track reaction at rest [N], from the static event or the summary. */
-  farStatic() {
-    return this.static?.reactions?.far_track_n ?? this.summary?.stability?.far_track_static_n ?? null;
-  }
-}
-
-const state = {
-  request: null, // the request the editor holds (parsed), or null while it does not parse
-  current: null,
-  reference: null,
-  comparison: null, // [Run, Run] while a comparison is shown
-  abort: null,
-  lastOil: {}, // E_u, η, T the last run reported: to prefill the other way of giving oil
-  oilMemory: {}, // what the oil object held before a switch (its grade, say), to restore
-};
-
-function shownRuns() {
-  if (state.comparison) return state.comparison;
-  return [state.reference, state.current].filter(Boolean);
-}
-
-// ------------------------------------------------------------------ the form
-
-const inputs = new Map(); // pointer -> {field, input, error, wrap}
-
-function buildForm() {
-  for (const f of FIELDS) {
-    const id = `f-${f.id}`;
-    const errorId = `${id}-error`;
-    const hintId = f.hint ? `${id}-hint` : null;
-    const label = el(
-      "label",
-      { for: id },
-      f.label,
-      f.unit ? el("span", { class: "unit", text: ` [${f.unit}]` }) : null,
-    );
-    let input;
-    if (f.options) {
-      input = el("select", { id, name: f.id });
-      for (const [value, text] of f.options) input.append(el("option", { value, text }));
-    } else {
-      input = el("input", {
-        id,
-        name: f.id,
-        type: "text",
-        inputmode: "decimal",
-        autocomplete: "off",
-        spellcheck: "false",
-      });
-    }
-    input.dataset.pointer = f.pointer;
-    input.setAttribute("aria-describedby", [hintId, errorId].filter(Boolean).join(" "));
-    const error = el("p", { id: errorId, class: "field-error", hidden: true });
-    const wrap = el(
-      "div",
-      { class: "field", "data-pointer": f.pointer },
-      label,
-      input,
-      hintId ? el("p", { id: hintId, class: "hint", text: f.hint }) : null,
-      error,
-    );
-    document.querySelector(`.fields[data-group="${f.group}"]`).append(wrap);
-    inputs.set(f.pointer, { field: f, input, error, wrap });
-    input.addEventListener(f.options ? "change" : "input", () => onFieldInput(f.pointer));
-  }
-  const way = $("oil-way");
-  way.setAttribute("role", "radiogroup");
-  way.setAttribute("aria-labelledby", "oil-way-label");
-  for (const w of OIL.ways) {
-    const id = `oil-way-${w.value}`;
-    const radio = el("input", { type: "radio", name: "oil-way", id, value: w.value });
-    radio.addEventListener("change", () => onOilWay(w.value));
-    way.append(el("span", { class: "radio" }, radio, el("label", { for: id, text: w.label })));
-  }
-}
-
-function oilWay(request) {
-  return OIL.detect(getAt(request, OIL.pointer));
-}
-
-/** Show the request's values in the form (the editor is the source of truth). */
-function fillForm() {
-  const req = state.request;
-  if (!req) return;
-  const way = oilWay(req);
-  for (const r of document.querySelectorAll('input[name="oil-way"]')) r.checked = r.value === way;
-  for (const { field, input, wrap } of inputs.values()) {
-    wrap.hidden = field.oil !== undefined && field.oil !== way;
-    if (document.activeElement === input) continue; // do not fight the typist
-    const v = getAt(req, field.pointer);
-    if (field.options) {
-      if (typeof v === "string") input.value = v;
-    } else {
-      input.value = typeof v === "number" ? inputValue(v * (field.scale ?? 1)) : "";
-    }
-  }
-}
-
-function writeEditor() {
-  $("editor").value = prettyJson(state.request);
-  setEditorStatus("");
-}
-
-function parseNumber(text) {
-  const t = text.trim().replace(/\u2212/g, "-").replace(/,/g, ".");
-  if (t === "") return { empty: true };
-  const v = Number(t);
-  return Number.isFinite(v) ? { value: v } : { error: "enter a number, e.g. 80 or 1e-8" };
-}
-
-function onFieldInput(pointer) {
-  const { field, input } = inputs.get(pointer);
-  if (!state.request) {
-    setFieldError(pointer, "fix the JSON below first: the form edits it");
-    return;
-  }
-  if (field.options) {
-    setAt(state.request, pointer, input.value);
-  } else {
-    const n = parseNumber(input.value);
-    if (n.error) {
-      setFieldError(pointer, n.error);
-      return;
-    }
-    if (n.empty) deleteAt(state.request, pointer);
-    else setAt(state.request, pointer, Number((n.value / (field.scale ?? 1)).toPrecision(12)));
-  }
-  setFieldError(pointer, null);
-  writeEditor();
-  scheduleValidate();
-}
-
-function onOilWay(way) {
-  if (!state.request) return;
-  const oil = getAt(state.request, OIL.pointer) ?? {};
-  const known = { ...state.lastOil, ...state.oilMemory, ...oil };
-  state.oilMemory = { ...state.oilMemory, ...oil };
-  setAt(state.request, OIL.pointer, OIL.convert(oil, way, known));
-  writeEditor();
-  fillForm();
-  scheduleValidate();
-}
-
-// ------------------------------------------------------------------ the JSON editor
-
-let editorTimer = 0;
-
-function setEditorStatus(text, invalid = false) {
-  $("editor-status").textContent = text;
-  $("editor-status").classList.toggle("bad", invalid);
-  $("editor").setAttribute("aria-invalid", invalid ? "true" : "false");
-}
-
-/** Parse the editor; true when it holds a JSON object (state.request updated). */
-function syncFromEditor() {
-  const text = $("editor").value;
-  try {
-    const v = JSON.parse(text);
-    if (v === null || typeof v !== "object" || Array.isArray(v)) {
-      setEditorStatus("The request must be a JSON object.", true);
-      state.request = null;
-      return false;
-    }
-    state.request = v;
-    setEditorStatus("");
-    fillForm();
-    return true;
-  } catch (err) {
-    state.request = null;
-    setEditorStatus(`Not valid JSON — ${parseError(text, err).message}`, true);
-    return false;
-  }
-}
-
-function onEditorInput() {
-  clearTimeout(editorTimer);
-  editorTimer = setTimeout(() => {
-    if (syncFromEditor()) scheduleValidate();
-  }, 250);
-}
-
-/** Select the text of the value a pointer names, and bring it into view. */
-function revealInEditor(pointer) {
-  const editor = $("editor");
-  const loc = locatePointer(editor.value, pointer);
-  $("json-details").open = true;
-  editor.focus();
-  if (!loc) return;
-  editor.setSelectionRange(loc.start, loc.end);
-  const line = editor.value.slice(0, loc.start).split("\n").length;
-  const lineHeight = parseFloat(getComputedStyle(editor).lineHeight) || 18;
-  editor.scrollTop = Math.max(0, (line - 4) * lineHeight);
-}
-
-// ------------------------------------------------------------------ problems
-
-function setFieldError(pointer, message) {
-  const { input, error } = inputs.get(pointer);
-  if (message) {
-    input.setAttribute("aria-invalid", "true");
-    error.textContent = message;
-    error.hidden = false;
-  } else {
-    input.removeAttribute("aria-invalid");
-    error.textContent = "";
-    error.hidden = true;
-  }
-}
-
-function clearProblems() {
-  for (const pointer of inputs.keys()) setFieldError(pointer, null);
-  $("problem").hidden = true;
-  $("problem-list").replaceChildren();
-  hook.problem = null;
-}
-
-/** Put each error next to the field it names; the rest in a list under the editor. */
-function showProblem(problem, { focus = false } = {}) {
-  clearProblems();
-  hook.problem = problem;
-  const visible = new Set(
-    [...inputs.entries()].filter(([, v]) => !v.wrap.hidden).map(([pointer]) => pointer),
-  );
-  const { atField, elsewhere } = partitionErrors(problem, visible);
-  for (const [pointer, details] of atField) setFieldError(pointer, details.join("; "));
-  const list = $("problem-list");
-  for (const e of elsewhere) {
-    const pointer = e.pointer ?? "";
-    const item = el(
-      "li",
-      { "data-pointer": pointer },
-      pointer ? el("code", { text: pointer }) : null,
-      pointer ? ": " : "",
-      e.detail ?? "",
-    );
-    if (pointer) {
-      const b = el("button", { type: "button", class: "link", text: "show in JSON" });
-      b.addEventListener("click", () => revealInEditor(pointer));
-      item.append(" ", b);
-    }
-    list.append(item);
-  }
-  if (atField.size > 0) {
-    list.append(
-      el("li", {
-        class: "hint",
-        text: `${atField.size === 1 ? "One error is" : `${atField.size} errors are`} shown at ${atField.size === 1 ? "its field" : "their fields"} in the form above.`,
-      }),
-    );
-  }
-  $("problem-title").textContent = `${problem.title ?? "Request refused"}${problem.status ? ` (${problem.status})` : ""}`;
-  $("problem-detail").textContent =
-    problem.errors?.length || !problem.detail ? "" : problem.detail;
-  $("problem").hidden = false;
-  if (elsewhere.length || problem.line) $("json-details").open = true;
-  if (problem.line && problem.column) {
-    const text = $("editor").value;
-    const lines = text.split("\n");
-    const offset = lines.slice(0, problem.line - 1).reduce((a, l) => a + l.length + 1, 0) + problem.column - 1;
-    $("editor").setSelectionRange(offset, offset);
-  }
-  if (focus) {
-    const first = [...atField.keys()][0];
-    if (first) inputs.get(first).input.focus();
-    else if (elsewhere.length) list.querySelector("button")?.focus();
-  }
-}
-
-async function problemOf(res) {
-  const type = res.headers.get("content-type") ?? "";
-  const text = await res.text();
-  if (type.includes("json")) {
-    try {
-      return JSON.parse(text);
-    } catch {
-      /* fall through */
-    }
-  }
-  return { title: `HTTP ${res.status}`, status: res.status, detail: text.slice(0, 500), errors: [] };
-}
-
-// Live validation: after an edit settles, ask /v1/validate (204 or a problem).
-let validateTimer = 0;
-let validateSeq = 0;
-
-function scheduleValidate() {
-  clearTimeout(validateTimer);
-  validateTimer = setTimeout(validate, 600);
-}
-
-async function validate() {
-  if (!state.request || state.abort) return;
-  const seq = ++validateSeq;
-  try {
-    const res = await fetch("/v1/validate", {
-      method: "POST",
-      headers: { "Content-Type": "application/json", Accept: "application/problem+json" },
-      body: JSON.stringify(state.request),
-    });
-    if (seq !== validateSeq) return;
-    if (res.status === 204 || res.ok) clearProblems();
-    else if (res.status === 400 || res.status === 422) showProblem(await problemOf(res));
-  } catch {
-    /* the service is unreachable: the run will say so */
-  }
-}
+const plots = {};
+const choice = {}; // plot slot -> what it shows (a coordinate, or the reactions' choice)
+let machine;
+let runHistory;
+let frame = 0;
+let tablesDirty = false;
 
 // ------------------------------------------------------------------ running
 
@@ -446,67 +46,70 @@ function setRunning(running) {
   $("compare").disabled = running;
   $("load-example").disabled = running;
   $("cancel").disabled = !running;
+  $("critical").disabled = running || !state.request;
   $("keep-reference").disabled = running || !state.current?.summary;
   $("clear-reference").disabled = running || !state.reference;
-  $("download-ndjson").disabled = running || !state.current?.lines.length;
-  $("download-csv").disabled = running || !state.current?.t.length;
+  const any = shownRuns().some((r) => r.lines.length);
+  $("download-ndjson").disabled = running || !any;
+  $("download-csv").disabled = running || !any;
   document.body.classList.toggle("running", running);
 }
 
-function announce(text) {
-  $("status").textContent = text;
+function markStale(stale) {
+  state.stale = stale;
+  hook.stale = stale;
+  $("results").classList.toggle("stale", stale);
+  $("stale-note").hidden = !stale;
 }
 
-function showAlert(text) {
-  $("run-alert").textContent = text;
-  $("run-alert").hidden = !text;
-}
-
-async function streamRun(run, signal) {
-  const res = await fetch("/v1/runs", {
-    method: "POST",
-    headers: { "Content-Type": "application/json", Accept: "application/x-ndjson" },
-    body: JSON.stringify(run.request),
-    signal,
+/** Stream one run; `onAccepted` is called once the service has accepted it (200). */
+async function streamRun(run, signal, onAccepted) {
+  hook.parser = "worker";
+  await streamRunInWorker("/v1/runs", run.request, signal, {
+    accepted: onAccepted,
+    event(line, ev) {
+      run.lines.push(line);
+      run.handle(ev);
+      if (ev.event === "system" && ev.oil) state.lastOil = { ...ev.oil };
+      tablesDirty = true;
+      schedule();
+    },
+    samples(batch) {
+      run.samples(batch);
+      schedule();
+    },
   });
-  if (!res.ok) {
-    const problem = await problemOf(res);
-    throw Object.assign(new Error(problem.title ?? `HTTP ${res.status}`), { problem });
-  }
-  for await (const line of readLines(res.body)) {
-    run.lines.push(line);
-    let ev;
-    try {
-      ev = JSON.parse(line);
-    } catch {
-      throw new Error(`the service sent a line that is not JSON: ${line.slice(0, 80)}`);
-    }
-    run.handle(ev);
-    if (ev.event === "system" && ev.oil) state.lastOil = { ...ev.oil };
-    if (ev.event !== "sample") tablesDirty = true;
-    schedule();
-  }
   if (!run.summary && !run.error) throw new Error("the stream ended before the summary");
 }
 
-/** Run one or more requests one after the other (two cores are shared: no parallel runs). */
-async function execute(runs) {
-  clearTimeout(validateTimer);
-  validateSeq++;
-  clearProblems();
+/**
+ * Run requests one after the other (two cores are shared: no parallel runs). `show`
+ * puts them on the page, once the first is accepted: a refused request leaves the
+ * results shown before it, marked stale.
+ */
+async function execute(runs, show) {
+  cancelValidate();
   showAlert("");
   const controller = new AbortController();
   state.abort = controller;
   hook.state = "running";
   setRunning(true);
-  tablesDirty = true;
-  schedule();
   let active = null;
+  let shown = false;
   try {
     for (const run of runs) {
       active = run;
       announce(`Run ${run.label} started.`);
-      await streamRun(run, controller.signal);
+      await streamRun(run, controller.signal, () => {
+        if (shown) return;
+        shown = true;
+        clearProblems();
+        markStale(false);
+        show();
+        tablesDirty = true;
+        schedule();
+        bringResultsIntoView();
+      });
       if (run.error) {
         showAlert(`The run ${run.label} stopped at t = ${fmt(run.error.t)} s (${run.error.kind}): ${run.error.detail}`);
         break;
@@ -514,6 +117,7 @@ async function execute(runs) {
     }
     const last = runs[runs.length - 1];
     hook.state = last.state === "done" ? "done" : "failed";
+    if (hook.state === "done") for (const r of runs) runHistory.add(r);
     announce(
       hook.state === "done"
         ? `Run finished: ${last.t.length} samples${last.summary?.wall_time_s != null ? ` in ${fmt(last.summary.wall_time_s, 2)} s` : ""}.`
@@ -526,11 +130,12 @@ async function execute(runs) {
       announce("Run cancelled.");
     } else if (err.problem) {
       hook.state = "refused";
-      // The refused run draws nothing: drop it from what is shown.
-      if (state.current === active) state.current = null;
-      if (state.comparison?.includes(active)) state.comparison = null;
-      showAlert(`The request was refused: ${err.problem.title ?? ""}. See the errors at the form and under the JSON editor.`);
-      showProblem(err.problem, { focus: true });
+      if (!shown && shownRuns().length) markStale(true);
+      const where = showProblem(err.problem, { focus: true });
+      showAlert(
+        `The request was refused: ${err.problem.title ?? ""}. ${whereErrorsAre(where)}${shownRuns().length && !shown ? " The results below are from the previous run." : ""}`,
+        "refused",
+      );
       announce("The request was refused.");
     } else {
       hook.state = "failed";
@@ -545,41 +150,65 @@ async function execute(runs) {
   }
 }
 
+/** On a phone the results are below the form: bring them into view when a run starts. */
+function bringResultsIntoView() {
+  if (!matchMedia("(max-width: 760px)").matches) return;
+  $("results").scrollIntoView({ block: "start" });
+  $("results").focus({ preventScroll: true });
+}
+
 function runLabel(request) {
   const oil = getAt(request, OIL.pointer);
-  if (oil && typeof oil.temperature_c === "number") return `${fmt(oil.temperature_c)} °C`;
-  if (oil && typeof oil.bulk_modulus_pa === "number")
-    return `E_u ${fmt(oil.bulk_modulus_pa / 1e9, 3)} GPa`;
-  return `run ${runCounter + 1}`;
+  if (oil && typeof oil.temperature_c === "number" && !("bulk_modulus_pa" in oil)) return `${fmt(oil.temperature_c)} °C`;
+  if (oil && typeof oil.bulk_modulus_pa === "number") return `E_u ${fmt(oil.bulk_modulus_pa / 1e9, 3)} GPa`;
+  return `run ${nextRunNumber()}`;
+}
+
+/** Run a request (the editor's, or one given), drawn over the kept reference. */
+function runRequest(request, label) {
+  const run = new Run(label ?? runLabel(request), structuredClone(request));
+  if (state.reference && state.reference.label === run.label) run.label += ` #${run.id}`;
+  return execute([run], () => {
+    state.comparison = null;
+    state.current = run;
+  });
 }
 
 function onRun(e) {
   e.preventDefault();
   if (state.abort) return;
-  clearTimeout(editorTimer);
   if (!syncFromEditor()) {
     $("json-details").open = true;
     $("editor").focus();
     return;
   }
-  const run = new Run(runLabel(state.request), structuredClone(state.request));
-  if (state.reference && state.reference.label === run.label) run.label += ` #${run.id}`;
-  state.comparison = null;
-  state.current = run;
-  execute([run]);
+  runRequest(state.request);
 }
 
-async function onCompare() {
-  if (state.abort) return;
-  try {
-    const requests = await Promise.all(COMPARE_EXAMPLES.map(([name]) => fetchExample(name)));
-    const runs = requests.map((req, k) => new Run(COMPARE_EXAMPLES[k][1], req));
+/** The form's machine at the given oil temperature (the oil given by temperature). */
+export function atTemperature(request, celsius) {
+  const r = structuredClone(request);
+  const oil = getAt(r, OIL.pointer) ?? {};
+  const known = { ...state.lastOil, ...oil, temperature_c: celsius };
+  const converted = OIL.convert(oil, "temperature", known);
+  converted.temperature_c = celsius;
+  setAt(r, OIL.pointer, converted);
+  return r;
+}
+
+/** Compare runs (any requests, with labels) on the same axes. */
+function compare(pairs) {
+  const runs = pairs.map(([label, req]) => new Run(label, structuredClone(req)));
+  return execute(runs, () => {
     state.comparison = runs;
     state.current = runs[runs.length - 1];
-    await execute(runs);
-  } catch (err) {
-    showAlert(`Cannot load the examples to compare: ${err.message}`);
-  }
+  });
+}
+
+function onCompare() {
+  if (state.abort) return;
+  if (!syncFromEditor()) return;
+  compare(COMPARE_TEMPERATURES.map((c) => [`${c} °C`, atTemperature(state.request, c)]));
 }
 
 function onKeepReference() {
@@ -601,54 +230,144 @@ function onClearReference() {
   schedule();
 }
 
+/** The critical boom rate of the current run's request (POST /v1/critical, nonlinear). */
+async function onCritical() {
+  if (state.abort || !syncFromEditor()) return;
+  const run = state.current;
+  const request = structuredClone(run?.request ?? state.request);
+  const controller = new AbortController();
+  state.abort = controller;
+  setRunning(true);
+  $("critical-status").textContent = "Bisecting the disturbance with the nonlinear model…";
+  let probes = 0;
+  try {
+    let summary = null;
+    let coordinate = null;
+    await streamNdjson("/v1/critical", request, controller.signal, {
+      line(line, ev) {
+        if (ev.event === "critical") coordinate = ev.coordinate ?? null;
+        if (ev.event === "probe") $("critical-status").textContent = `Probe ${++probes}…`;
+        if (ev.event === "critical_summary") summary = ev;
+      },
+    });
+    if (!summary) throw new Error("the study ended before its summary");
+    summary.coordinate = coordinate ?? "theta3";
+    if (run) run.critical = summary;
+    hook.critical = summary;
+    $("critical-status").textContent = `${summary.probes} probes in ${fmt(summary.wall_time_s, 3)} s.`;
+  } catch (err) {
+    if (err.problem) {
+      const where = showProblem(err.problem);
+      $("critical-status").textContent = `Refused: ${err.problem.title ?? ""}. ${whereErrorsAre(where)}`;
+    } else $("critical-status").textContent = err.name === "AbortError" ? "Cancelled." : `Failed: ${err.message}`;
+  } finally {
+    state.abort = null;
+    setRunning(false);
+    tablesDirty = true;
+    schedule();
+  }
+}
+
 // ------------------------------------------------------------------ drawing
 
-const plots = {};
-let frame = 0;
-let tablesDirty = false;
+// A frame per batch while a run is small; a large run redraws at most every 250 ms (the
+// plots decimate, but finding each bucket's extremes still reads every sample).
+let lastDraw = 0;
+let pendingDraw = 0;
 
-function schedule() {
-  if (!frame) frame = requestAnimationFrame(draw);
+export function schedule() {
+  if (frame || pendingDraw) return;
+  const n = state.current?.t.length ?? 0;
+  const wait = n > 100_000 ? 250 - (performance.now() - lastDraw) : 0;
+  if (wait > 0) {
+    pendingDraw = setTimeout(() => {
+      pendingDraw = 0;
+      schedule();
+    }, wait);
+    return;
+  }
+  frame = requestAnimationFrame(draw);
+}
+
+/** The coordinates the runs shown have (or the default six before any run). */
+function knownCoordinates() {
+  const runs = shownRuns();
+  const c = runs.find((r) => r.coordinates.length)?.coordinates;
+  return c ?? ["theta0", "theta1", "theta2", "theta3", "theta4", "theta5"];
+}
+
+function fillPlotChoices() {
+  const coords = knownCoordinates();
+  const key = coords.join(",");
+  if (key === fillPlotChoices.key) return;
+  fillPlotChoices.key = key;
+  for (const slot of PLOTTED.keys()) {
+    const select = $(`plot-${slot + 1}-what`);
+    select.replaceChildren(
+      ...coords.map((c) => {
+        const { unit } = displayUnit(c === "theta0" || c === "x1" ? "m" : "rad");
+        return el("option", { value: c, text: `${COORDINATE_NAMES[c] ?? c} [${unit}]` });
+      }),
+    );
+    if (!coords.includes(choice[slot])) choice[slot] = coords[slot] ?? coords[0];
+    select.value = choice[slot];
+  }
 }
 
 function draw() {
   frame = 0;
+  const t0 = performance.now();
+  lastDraw = t0;
   const runs = shownRuns();
-  const xMax = Math.max(0, ...runs.map((r) => r.tEnd || r.t[r.t.length - 1] || 0));
-  const coloured = runs.map((r, k) => ({ r, colour: RUN_COLOURS[k % RUN_COLOURS.length] }));
-  for (const name of PLOTTED) {
-    plots[name].show(
-      coloured.map(({ r, colour }) => ({
+  const xMax = Math.max(0, ...runs.map((r) => r.tEnd || r.t[r.t.length - 1] || 0)) || getAt(state.request ?? {}, "/sampling/t_end_s") || 10;
+  const colours = runs.map((r, k) => RUN_COLOURS[k % RUN_COLOURS.length]);
+  fillPlotChoices();
+  for (const slot of PLOTTED.keys()) {
+    const name = choice[slot];
+    const { unit } = runs[0]?.unitOf(name) ?? displayUnit(name === "theta0" || name === "x1" ? "m" : "rad");
+    const plot = plots[slot];
+    plot.title = COORDINATE_NAMES[name] ?? name;
+    plot.yLabel = `${name} [${unit}]`;
+    $(`cap-${slot + 1}`).textContent = `${COORDINATE_NAMES[name] ?? name} [${unit}]`;
+    plot.show(
+      runs.map((r, k) => ({
         id: r.id,
         label: runs.length > 1 ? r.label : "",
-        colour,
         t: r.t,
         interval: r.interval,
         lines: [
-          { name: "exact", values: r.plotted[name]?.exact ?? [] },
-          ...(r.hasDirect ? [{ name: "direct", values: r.plotted[name]?.direct ?? [], dash: [6, 4] }] : []),
+          { name: `${name} exact`, values: r.series(`exact:${name}`), colour: colours[k].exact },
+          ...(r.hasDirect ? [{ name: `${name} direct`, values: r.series(`direct:${name}`), dash: [6, 4], colour: colours[k].direct }] : []),
+          ...(r.hasNonlinear && name !== "theta2" ? [{ name: `${name} nonlinear`, values: r.series(`nonlinear:${name}`), colour: colours[k].nonlinear, width: 2 }] : []),
         ],
       })),
       xMax,
     );
   }
+  const which = choice.reactions ?? "far";
+  const tracks = which === "both" ? ["far", "near"] : [which];
+  plots.far.title = which === "both" ? "Track reactions" : `${which === "far" ? "Far" : "Near"}-track reaction`;
   plots.far.show(
-    coloured.map(({ r, colour }, k) => {
-      const lines = [{ name: "far track", values: r.farKn }];
-      const st = r.farStatic();
-      if (st !== null) lines.push({ name: "static", constant: st / 1000, dash: [2, 4], width: 1 });
-      if (k === 0) lines.push({ name: "lift-off (0)", constant: 0, colour: "#222", width: 1, dash: [8, 3], shared: true });
-      return { id: r.id, label: runs.length > 1 ? r.label : "", colour, t: r.t, interval: r.interval, lines };
+    runs.map((r, k) => {
+      const lines = [];
+      for (const tr of tracks) {
+        const dash = tr === "near" ? [10, 3, 2, 3] : undefined;
+        lines.push({ name: `${tr} track linear`, values: r.series(`reaction:${tr}`), colour: colours[k].exact, dash });
+        if (r.hasNonlinear) lines.push({ name: `${tr} track nonlinear`, values: r.series(`reaction:nl-${tr}`), colour: colours[k].nonlinear, width: 2, dash });
+        const st = tr === "far" ? r.farStatic() : r.nearStatic();
+        if (st !== null) lines.push({ name: `${tr} static`, constant: st / 1000, dash: [2, 3], width: 1.5, colour: STATIC_COLOUR });
+      }
+      if (k === 0) lines.push({ name: "lift-off (R = 0)", constant: 0, colour: LIFT_OFF_COLOUR, width: 1.5, shared: true });
+      return { id: r.id, label: runs.length > 1 ? r.label : "", t: r.t, interval: r.interval, lines };
     }),
     xMax,
   );
   const cur = state.current ?? runs[runs.length - 1];
+  machine.setRequest(cur?.request ?? state.request);
+  machine.setRun(cur ?? null);
   hook.samplesExpected = cur?.expected ?? 0;
   hook.samplesReceived = cur?.t.length ?? 0;
-  hook.samplesPlotted = plots.theta0.points;
-  hook.plots = Object.fromEntries(
-    Object.entries(plots).map(([k, p]) => [k, { points: p.points, series: p.seriesCount, runs: p.runCount }]),
-  );
+  hook.samplesPlotted = plots[0].points;
   hook.runs = runs.map((r) => ({
     id: r.id,
     label: r.label,
@@ -656,12 +375,15 @@ function draw() {
     samples: r.t.length,
     expected: r.expected,
     complexModes: r.modes?.complex?.length ?? null,
+    request: r.request,
+    hasNonlinear: r.hasNonlinear,
   }));
   drawProgress(cur);
   if (tablesDirty) {
     tablesDirty = false;
     drawTables(runs);
   }
+  hook.timings.drawMs = performance.now() - t0;
 }
 
 function drawProgress(run) {
@@ -679,238 +401,6 @@ function drawProgress(run) {
   text.textContent = `${run.label}: ${run.t.length} / ${run.expected || "?"} samples${what}`;
 }
 
-const th = (text, attrs = {}) => el("th", { scope: "col", ...attrs, text });
-
-/** A column header for a run, with the colour its lines have in the plots. */
-function runHeader(run, k) {
-  return el(
-    "th",
-    { scope: "col" },
-    el("span", { class: "swatch", "aria-hidden": "true", style: null, "data-colour": String(k % RUN_COLOURS.length) }),
-    run.label || "this run",
-  );
-}
-const td = (text, attrs = {}) => el("td", { ...attrs, text });
-
-function table(caption, head, rows, attrs = {}) {
-  return el(
-    "table",
-    attrs,
-    el("caption", { text: caption }),
-    el("thead", {}, el("tr", {}, ...head.map((h) => th(h)))),
-    el("tbody", {}, ...rows.map((cells) => el("tr", {}, ...cells))),
-  );
-}
-
-function drawTables(runs) {
-  // Stability and cross-check: one column per run shown.
-  const kn = (n) => (n == null ? "—" : fmt(n / 1000, 4));
-  const rowsSpec = [
-    ["Far-track reaction at rest [kN]", (r) => kn(r.summary?.stability?.far_track_static_n ?? r.farStatic())],
-    ["Far-track minimum [kN]", (r) => kn(r.summary?.stability?.far_track_min_n)],
-    ["… at time [s]", (r) => fmt(r.summary?.stability?.far_track_min_time_s)],
-    ["Dynamic margin R_min / R_static [–]", (r) => fmt(r.summary?.stability?.margin)],
-    [
-      "Track lift-off",
-      (r) => {
-        const s = r.summary?.stability;
-        if (!s) return "—";
-        return s.lift_off ? "YES — lift-off, tipping risk" : "no";
-      },
-      (r) => (r.summary?.stability?.lift_off ? "warn" : null),
-    ],
-    [
-      "Disturbance scale to lift-off [–]",
-      (r) => {
-        const s = r.summary?.stability;
-        if (!s || !("lift_off_scale" in s)) return "—";
-        return s.lift_off_scale == null ? "never (far track does not unload)" : `× ${fmt(s.lift_off_scale, 3)}`;
-      },
-      (r) => (r.summary?.stability?.lift_off_scale != null && r.summary.stability.lift_off_scale < 1 ? "warn" : null),
-    ],
-    [
-      "Static stability ratio [–]",
-      (r) => {
-        const s = r.summary?.stability;
-        if (!s) return r.static?.reactions ? fmt(r.static.reactions.stability_ratio) : "—";
-        return s.static_stability_ratio == null ? "∞ (no overturning)" : fmt(s.static_stability_ratio);
-      },
-    ],
-    [
-      "Linear model valid until [s]",
-      (r) => {
-        const s = r.summary?.stability;
-        if (!s || !("linear_valid_until_s" in s)) return "—";
-        return s.linear_valid_until_s == null ? "whole run" : `${fmt(s.linear_valid_until_s)} (${s.linear_valid_reason})`;
-      },
-      (r) => (r.summary?.stability?.linear_valid_until_s != null ? "warn" : null),
-    ],
-    [
-      "Statically unstable",
-      (r) => {
-        const s = r.summary?.stability;
-        if (!s || !("statically_unstable" in s)) return "—";
-        return s.statically_unstable ? "YES — cannot stand at rest" : "no";
-      },
-      (r) => (r.summary?.stability?.statically_unstable ? "warn" : null),
-    ],
-    ["Near-track maximum [kN]", (r) => kn(r.summary?.stability?.near_track_max_n)],
-    [
-      "Cross-check: max |direct − exact| / max |exact|",
-      (r) => (r.summary?.crosscheck ? `${fmt(r.summary.crosscheck.max_rel_diff, 3)} (${r.summary.crosscheck.method})` : r.summary ? "no direct method" : "—"),
-    ],
-    ["Classical modal (eq. 18) vs exact", (r) => fmt(r.summary?.classical_modal?.max_rel_diff, 3)],
-    ["All modes damped (Re λ < 0)", (r) => (r.modes ? (r.modes.stable ? "yes" : "NO") : "—"), (r) => (r.modes && !r.modes.stable ? "warn" : null)],
-    [
-      "Oil E_u [GPa] / η [mPa·s]",
-      (r) => (r.system?.oil ? `${fmt(r.system.oil.bulk_modulus_pa / 1e9, 3)} / ${fmt(r.system.oil.viscosity_pa_s * 1e3, 3)}` : "—"),
-    ],
-    ["Total mass [kg]", (r) => fmt(r.system?.total_mass_kg, 6)],
-    ["Samples", (r) => `${r.t.length} / ${r.expected || "?"}`],
-    ["Wall time [s]", (r) => fmt(r.summary?.wall_time_s, 3)],
-  ];
-  if (runs.some((r) => r.summary?.verdict)) {
-    rowsSpec.push([
-      "Acceptance criteria",
-      (r) => {
-        const v = r.summary?.verdict;
-        if (!v) return "—";
-        const failed = v.criteria.filter((c) => !c.passed).map((c) => c.name);
-        return v.passed ? "passed" : `FAILED: ${failed.join(", ")}`;
-      },
-      (r) => (r.summary?.verdict && !r.summary.verdict.passed ? "warn" : null),
-    ]);
-  }
-  const stability = $("stability");
-  if (!runs.length) {
-    stability.replaceChildren(el("p", { class: "hint", text: "Run to see the summary." }));
-  } else {
-    stability.replaceChildren(
-      el(
-        "table",
-        { id: "stability-table" },
-        el("caption", { text: "Dynamic stability (docs/model.md §6) and the direct cross-check" }),
-        el("thead", {}, el("tr", {}, th("Quantity"), ...runs.map((r, k) => runHeader(r, k)))),
-        el(
-          "tbody",
-          {},
-          ...rowsSpec.map(([name, value, cls]) =>
-            el("tr", {}, el("th", { scope: "row", text: name }), ...runs.map((r) => td(value(r), { class: cls?.(r) ?? null }))),
-          ),
-        ),
-      ),
-    );
-  }
-
-  // Complex modes: one table per run, one row per mode.
-  const modes = $("modes");
-  const withModes = runs.filter((r) => r.modes);
-  if (!withModes.length) {
-    modes.replaceChildren(el("p", { class: "hint", text: "Run to see the modes." }));
-  } else {
-    modes.replaceChildren(
-      ...withModes.map((r) =>
-        table(
-          `${r.label ? `${r.label}: ` : ""}${r.modes.complex.length} complex modes, ascending frequency${r.modes.k_indefinite ? " — K is indefinite: the pose is statically unstable" : ""}`,
-          ["#", "λ [1/s]", "f [Hz]", "ζ [–]", "Period [s]", "τ [s]", "Dominant", "Kind"],
-          r.modes.complex.map((m, k) => [
-            td(String(k + 1)),
-            td(`${fmt(m.re)} ${m.im < 0 ? "−" : "±"} ${fmt(Math.abs(m.im))}i`),
-            td(fmt(m.frequency_hz)),
-            td(fmt(m.damping_ratio, 3)),
-            td(fmt(m.period_s)),
-            td(fmt(m.time_constant_s)),
-            td(m.dominant ?? String(m.dominant_coordinate ?? "")),
-            td(m.kind ?? "", { class: m.kind === "unstable" ? "warn" : null }),
-          ]),
-          { class: "modes-table", "data-run": String(r.id) },
-        ),
-      ),
-    );
-  }
-
-  // Per coordinate: peak, RMS, period, damping time, cross-check.
-  const coords = $("coordinates");
-  const withSummary = runs.filter((r) => r.summary);
-  if (!withSummary.length) {
-    coords.replaceChildren(el("p", { class: "hint", text: "Run to see peaks and damping times." }));
-  } else {
-    coords.replaceChildren(
-      ...withSummary.map((r) =>
-        table(
-          `${r.label ? `${r.label}: ` : ""}indicators from the exact solution (damping time: last |q| above ${fmt((r.run?.damping_threshold ?? 0.05) * 100)} % of the peak)`,
-          ["Coordinate", "Peak", "at [s]", "RMS", "Period [s]", "Damping time [s]", "Direct vs exact [–]"],
-          r.coordinates
-            .filter((c) => r.summary.coordinates[c])
-            .map((c) => {
-              const s = r.summary.coordinates[c];
-              const { unit, scale } = displayUnit(r.units[r.coordinates.indexOf(c)]);
-              return [
-                el("th", { scope: "row", text: c }),
-                td(`${fmt(s.peak * scale)} ${unit}`),
-                td(fmt(s.peak_time_s)),
-                td(`${fmt(s.rms * scale)} ${unit}`),
-                td(fmt(s.period_s)),
-                td(s.not_damped_within_run ? "not damped within the run" : fmt(s.damping_time_s, 3)),
-                td(fmt(s.crosscheck_rel_diff, 3)),
-              ];
-            }),
-          { class: "coords-table", "data-run": String(r.id) },
-        ),
-      ),
-    );
-  }
-
-  const notes = [...new Set(runs.flatMap((r) => r.system?.notes ?? []))];
-  $("notes").replaceChildren(...notes.map((n) => el("li", { text: n })));
-  $("notes").hidden = notes.length === 0;
-}
-
-// ------------------------------------------------------------------ exports
-
-function download(name, type, text) {
-  const url = URL.createObjectURL(new Blob([text], { type }));
-  const a = el("a", { href: url, download: name });
-  document.body.append(a);
-  a.click();
-  a.remove();
-  setTimeout(() => URL.revokeObjectURL(url), 10_000);
-}
-
-const fileLabel = (run) => run.label.replace(/[^A-Za-z0-9.-]+/g, "-").replace(/^-|-$/g, "");
-
-function onDownloadNdjson() {
-  const r = state.current;
-  if (r) download(`excavator-run-${fileLabel(r)}.ndjson`, "application/x-ndjson", r.lines.join("\n") + "\n");
-}
-
-function onDownloadCsv() {
-  const r = state.current;
-  if (!r) return;
-  const csv = samplesCsv({ coordinates: r.coordinates, t: r.t, exact: r.exactRows, direct: r.hasDirect ? r.directRows : [], far: r.far });
-  download(`excavator-run-${fileLabel(r)}.csv`, "text/csv", csv);
-}
-
-function onDownloadRequest() {
-  const text = state.request ? prettyJson(state.request) + "\n" : $("editor").value;
-  download("request.json", "application/json", text);
-}
-
-async function onCopyCurl() {
-  const cmd = $("curl").textContent;
-  try {
-    await navigator.clipboard.writeText(cmd);
-    $("copy-status").textContent = "Copied to the clipboard.";
-  } catch {
-    const range = document.createRange();
-    range.selectNodeContents($("curl"));
-    const sel = window.getSelection();
-    sel.removeAllRanges();
-    sel.addRange(range);
-    $("copy-status").textContent = "Selected: press Ctrl+C (⌘C) to copy.";
-  }
-}
-
 // ------------------------------------------------------------------ start
 
 async function fetchExample(name) {
@@ -921,11 +411,10 @@ async function fetchExample(name) {
 
 async function loadExample(name) {
   try {
-    state.request = await fetchExample(name);
-    writeEditor();
-    fillForm();
+    setRequest(await fetchExample(name));
     clearProblems();
     showAlert("");
+    schedule();
   } catch (err) {
     showAlert(`Cannot load the example ${name}: ${err.message}`);
   }
@@ -951,28 +440,115 @@ async function listExamples() {
   }
 }
 
+function plotExport(slot, kind) {
+  const plot = plots[slot];
+  const name = `excavator-plot-${slot === "far" ? "reactions" : choice[slot]}`;
+  if (kind === "png") plotPng(plot, name);
+  else download(`${name}.svg`, "image/svg+xml", plotSvg(plot));
+}
+
 async function start() {
   buildForm();
-  plots.theta0 = new TimePlot($("plot-theta0"), { title: "θ0 — undercarriage, vertical", yLabel: "θ0 [mm]" });
-  plots.theta1 = new TimePlot($("plot-theta1"), { title: "θ1 — undercarriage, rotation", yLabel: "θ1 [°]" });
-  plots.theta3 = new TimePlot($("plot-theta3"), { title: "θ3 — boom", yLabel: "θ3 [°]" });
-  plots.theta4 = new TimePlot($("plot-theta4"), { title: "θ4 — stick", yLabel: "θ4 [°]" });
-  plots.far = new TimePlot($("plot-far"), { title: "Far-track reaction", yLabel: "R_far [kN]" });
+  PLOTTED.forEach((name, slot) => {
+    choice[slot] = name;
+    plots[slot] = new TimePlot($(`plot-${slot + 1}`), { title: COORDINATE_NAMES[name], yLabel: name });
+    $(`plot-${slot + 1}-what`).addEventListener("change", (e) => {
+      choice[slot] = e.target.value;
+      schedule();
+    });
+  });
+  plots.far = new TimePlot($("plot-far"), { title: "Far-track reaction", yLabel: "R [kN]" });
+  const reactions = $("plot-far-what");
+  reactions.replaceChildren(...REACTIONS.map(([value, text]) => el("option", { value, text })));
+  reactions.addEventListener("change", () => {
+    choice.reactions = reactions.value;
+    schedule();
+  });
+  for (const b of document.querySelectorAll("button[data-export]")) {
+    const slot = b.dataset.plot === "far" ? "far" : Number(b.dataset.plot) - 1;
+    b.addEventListener("click", () => plotExport(slot, b.dataset.export));
+  }
+  machine = new MachineView();
+  runHistory = new History({
+    reopen: (entry) => {
+      setRequest(structuredClone(entry.request));
+      runRequest(entry.request, entry.label);
+    },
+    compare: (a, b) => compare([
+      [a.label, a.request],
+      [b.label === a.label ? `${b.label} (2)` : b.label, b.request],
+    ]),
+  });
+  new Sweep({ request: () => (syncFromEditor() ? state.request : null), busy: () => Boolean(state.abort) });
   $("curl").textContent = curlCommand(location.origin);
 
   $("form").addEventListener("submit", onRun);
   $("cancel").addEventListener("click", () => state.abort?.abort());
   $("compare").addEventListener("click", onCompare);
+  $("critical").addEventListener("click", onCritical);
   $("keep-reference").addEventListener("click", onKeepReference);
   $("clear-reference").addEventListener("click", onClearReference);
   $("load-example").addEventListener("click", () => loadExample($("example").value));
-  $("editor").addEventListener("input", onEditorInput);
+  $("reset-edits").addEventListener("click", () => {
+    forget();
+    runHistory.replaceUrl();
+    loadExample($("example").value);
+  });
+  $("reset-zoom").addEventListener("click", () => setZoom(null));
   $("download-ndjson").addEventListener("click", onDownloadNdjson);
   $("download-csv").addEventListener("click", onDownloadCsv);
   $("download-request").addEventListener("click", onDownloadRequest);
   $("copy-curl").addEventListener("click", onCopyCurl);
+  $("share").addEventListener("click", onShare);
+  $("print").addEventListener("click", () => print());
+  wireUpload(
+    (request, name) => {
+      setRequest(request);
+      clearProblems();
+      showAlert("");
+      $("upload-status").textContent = `Loaded ${name}.`;
+      hook.uploaded = name;
+      schedule();
+    },
+    (why) => showAlert(`Cannot read the file: ${why}`),
+  );
+  // Read when asked: uPlot commits its scales after the frame that set them.
+  Object.defineProperty(hook, "plots", {
+    enumerable: true,
+    get: () =>
+      Object.fromEntries(
+        Object.entries(plots).map(([k, p]) => [
+          k === "far" ? "far" : `p${Number(k) + 1}`,
+          {
+            points: p.points,
+            series: p.seriesCount,
+            runs: p.runCount,
+            strokes: p.strokes,
+            drawn: p.drawn,
+            title: p.title,
+            xTicks: p.xTicks(),
+            x: p.chart ? [p.chart.scales.x.min, p.chart.scales.x.max] : null,
+          },
+        ]),
+      ),
+  });
+  hook.exports = { csv: () => csvText(shownRuns()), ndjson: () => ndjsonText(shownRuns()) };
 
-  await Promise.all([listExamples(), loadExample(DEFAULT_EXAMPLE)]);
+  // A shared link wins over the edits kept from the last visit, which win over the example.
+  const linked = requestFromLink();
+  const kept = remembered();
+  await listExamples();
+  if (linked) {
+    setRequest(linked);
+    hook.loadedFrom = "link";
+  } else if (kept) {
+    setRequest(kept);
+    hook.loadedFrom = "storage";
+  } else {
+    await loadExample(DEFAULT_EXAMPLE);
+    hook.loadedFrom = "example";
+  }
+  fillForm();
   setRunning(false);
   schedule();
   hook.state = "idle";

@@ -116,6 +116,15 @@ export const FIELDS = [
     ],
   },
   {
+    id: "nonlinear",
+    group: "run",
+    label: "Nonlinear model",
+    unit: "",
+    pointer: "/nonlinear",
+    toggle: {},
+    hint: "lift-off, rocking and tipping (docs/model.md §10); a few seconds more",
+  },
+  {
     id: "direct-rtol",
     group: "run",
     label: "Relative tolerance rtol",
@@ -161,12 +170,27 @@ export const OIL = {
   },
 };
 
-// Coordinates plotted, with the paper's figures' units (display conversion in lib.js).
+// What the coordinates are, for plot choices and captions (docs/model.md §1).
+export const COORDINATE_NAMES = {
+  theta0: "θ0: vertical displacement of the undercarriage",
+  theta1: "θ1: rotation of the undercarriage",
+  theta2: "θ2: slew of the platform",
+  theta3: "θ3: boom angle",
+  theta4: "θ4: stick angle",
+  theta5: "θ5: bucket angle",
+  x1: "x1: horizontal displacement of the undercarriage",
+};
+
+// The coordinate plots and what each shows first (any coordinate can be chosen).
 export const PLOTTED = ["theta0", "theta1", "theta3", "theta4"];
 
-// The two embedded cases of the paper's comparison.
-export const DEFAULT_EXAMPLE = "excavator-16t-80c";
-export const COMPARE_EXAMPLES = [
-  ["excavator-16t-80c", "80 °C"],
-  ["excavator-16t-90c", "90 °C"],
+// The reactions plot: which track(s).
+export const REACTIONS = [
+  ["far", "far track"],
+  ["near", "near track"],
+  ["both", "both tracks"],
 ];
+
+// The comparison of the form's machine at two oil temperatures (paper Table 1).
+export const DEFAULT_EXAMPLE = "excavator-16t-80c";
+export const COMPARE_TEMPERATURES = [80, 90];

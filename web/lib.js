@@ -129,21 +129,51 @@ export function displayUnit(unit) {
 // ---------------------------------------------------------------- downloads
 
 /**
- * CSV of collected samples, SI units as streamed: t_s, then each coordinate's exact
- * value, then its direct value (when present), then the far-track reaction [N].
+ * CSV of the samples of every run shown, SI units as streamed, a unit in every header:
+ * `run`, `t [s]`, each coordinate's exact value, its direct value (when any run has one),
+ * its nonlinear value (when any run has one), the track reactions [N] and the far track's
+ * lift [m]. Runs follow each other (long format), so runs on different time grids mix.
+ * `runs`: [{label, coordinates, units, t, exact, direct, nonlinear, far, near, nlFar,
+ * nlNear, nlLift}] (per-sample arrays; missing arrays or nulls leave cells empty).
  */
-export function samplesCsv({ coordinates, t, exact, direct, far }) {
-  const hasDirect = direct.length > 0 && direct.some((d) => d !== null);
-  const hasFar = far.some((f) => f !== null && f !== undefined);
-  const head = ["t_s", ...coordinates.map((c) => `${c}_exact`)];
-  if (hasDirect) head.push(...coordinates.map((c) => `${c}_direct`));
-  if (hasFar) head.push("far_track_n");
-  const rows = [head.join(",")];
-  for (let k = 0; k < t.length; k++) {
-    const row = [t[k], ...exact[k]];
-    if (hasDirect) row.push(...(direct[k] ?? coordinates.map(() => "")));
-    if (hasFar) row.push(far[k] ?? "");
-    rows.push(row.join(","));
+export function samplesCsv(runs) {
+  const list = Array.isArray(runs) ? runs : [runs];
+  const coordinates = [];
+  const unit = {};
+  for (const r of list)
+    (r.coordinates ?? []).forEach((c, i) => {
+      if (!coordinates.includes(c)) coordinates.push(c);
+      unit[c] ??= r.units?.[i] ?? (c === "theta0" || c === "x1" ? "m" : "rad");
+    });
+  const any = (key) => list.some((r) => (r[key] ?? []).some((v) => v !== null && v !== undefined));
+  const models = ["exact", ...["direct", "nonlinear"].filter(any)];
+  const extras = [
+    ["far", "far_track [N]"],
+    ["near", "near_track [N]"],
+    ["nlFar", "far_track nonlinear [N]"],
+    ["nlNear", "near_track nonlinear [N]"],
+    ["nlLift", "far_track_lift nonlinear [m]"],
+  ].filter(([key]) => any(key));
+  const quote = (v) => (/[",\n]/.test(v) ? `"${v.replace(/"/g, '""')}"` : v);
+  const head = ["run", "t [s]"];
+  for (const m of models) head.push(...coordinates.map((c) => `${c} ${m} [${unit[c]}]`));
+  head.push(...extras.map(([, h]) => h));
+  const rows = [head.map(quote).join(",")];
+  for (const r of list) {
+    const label = quote(String(r.label ?? ""));
+    const at = r.coordinates ?? [];
+    for (let k = 0; k < r.t.length; k++) {
+      const row = [label, r.t[k]];
+      for (const m of models) {
+        const q = r[m]?.[k];
+        for (const c of coordinates) {
+          const i = at.indexOf(c);
+          row.push(q && i >= 0 ? q[i] : "");
+        }
+      }
+      for (const [key] of extras) row.push(r[key]?.[k] ?? "");
+      rows.push(row.join(","));
+    }
   }
   return rows.join("\n") + "\n";
 }
@@ -308,4 +338,103 @@ export function prettyJson(value, width = 72) {
     return `{\n${keys.map((k) => `${inner}${JSON.stringify(k)}: ${walk(v[k], inner)}`).join(",\n")}\n${indent}}`;
   };
   return walk(value, "");
+}
+
+// ---------------------------------------------------------------- messages at a field
+
+const NUMBER = /[-−]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?/g;
+
+/** The API's own field names a message may use, and what the form calls them. */
+export const API_NAMES = [
+  [/give bulk_modulus_pa(?: and viscosity_pa_s)? directly/g, "choose Oil given by “E_u and η directly”"],
+  [/\bbulk_modulus_pa\b/g, "E_u"],
+  [/\bviscosity_pa_s\b/g, "η"],
+  [/\btemperature_c\b/g, "oil temperature"],
+  [/\breaction_modulus_n_per_m3\b/g, "E_ro"],
+  [/\bt_end_s\b/g, "t_end"],
+  [/\binterval_s\b/g, "Δt"],
+];
+
+/**
+ * A problem's detail as the form shows it at a field: every number equal to the field's
+ * SI value (the one the request holds) in the field's unit (-5.5e8 at a field in MN/m³
+ * reads −550 MN/m³), and the API's member names replaced by the form's.
+ * `field`: {unit, scale}; `si`: the value at the field's pointer (or undefined).
+ */
+export function fieldMessage(detail, field, si) {
+  let text = String(detail ?? "");
+  const scale = field?.scale ?? 1;
+  if (typeof si === "number" && Number.isFinite(si) && scale !== 1) {
+    text = text.replace(NUMBER, (tok) => {
+      const v = Number(tok.replace("−", "-"));
+      const close = Math.abs(v - si) <= 1e-9 * Math.max(Math.abs(si), 1e-300);
+      return close ? `${fmt(v * scale, 6)} ${field.unit}`.trim() : tok;
+    });
+  }
+  for (const [re, name] of API_NAMES) text = text.replace(re, name);
+  return text;
+}
+
+// ---------------------------------------------------------------- plausibility
+
+/**
+ * Values the service accepts but an engineer most likely did not mean, as
+ * {pointer: warning}; shown at the field, never a refusal.
+ */
+export function plausibility(request) {
+  const out = {};
+  const num = (p) => {
+    const v = getAt(request, p);
+    return typeof v === "number" && Number.isFinite(v) ? v : undefined;
+  };
+  for (const [name, what] of [
+    ["theta3", "boom"],
+    ["theta4", "stick"],
+    ["theta5", "bucket"],
+  ]) {
+    const p = `/model/pose_deg/${name}`;
+    const v = num(p);
+    if (v !== undefined && Math.abs(v) > 180) {
+      const same = ((((v + 180) % 360) + 360) % 360) - 180;
+      out[p] = `${fmt(v)}° is more than half a turn: the ${what} would stand as at ${fmt(same)}°; is that what you meant?`;
+    }
+  }
+  const rtol = num("/direct/rtol");
+  if (rtol !== undefined && rtol > 0 && rtol < 1e-12)
+    out["/direct/rtol"] = `rtol ${fmt(rtol, 2)} is below what double precision can meet (about 1e-12): the integrator takes tiny steps or gives up`;
+  else if (rtol !== undefined && rtol > 1e-2)
+    out["/direct/rtol"] = `rtol ${fmt(rtol, 2)} is loose: the cross-check says little above 1e-2`;
+  const velocity = getAt(request, "/initial/velocity") ?? {};
+  const displacement = getAt(request, "/initial/displacement") ?? {};
+  const moving = [velocity, displacement].some(
+    (o) => o && typeof o === "object" && Object.values(o).some((v) => typeof v === "number" && v !== 0),
+  );
+  if (!moving)
+    out["/initial/velocity/theta3"] =
+      "no initial disturbance: with every initial rate and displacement zero the machine stays at rest (paper: −2 rad/s)";
+  const tEnd = num("/sampling/t_end_s");
+  const dt = num("/sampling/interval_s");
+  if (tEnd > 0 && dt > 0 && tEnd / dt > 200_000)
+    out["/sampling/interval_s"] = `${fmt(Math.floor(tEnd / dt) + 1, 3)} samples: a large run (tens of MB to stream and draw)`;
+  const eRo = num("/model/support/reaction_modulus_n_per_m3");
+  if (eRo !== undefined && eRo > 0 && (eRo < 1e6 || eRo > 5e9))
+    out["/model/support/reaction_modulus_n_per_m3"] = `${fmt(eRo / 1e6)} MN/m³ is outside the soils tabulated (about 1–5000 MN/m³)`;
+  return out;
+}
+
+// ---------------------------------------------------------------- sharing
+
+/** The request as a URL fragment (`#r=` base64url of the UTF-8 JSON), and back. */
+export function encodeRequest(request) {
+  const bytes = new TextEncoder().encode(JSON.stringify(request));
+  let bin = "";
+  for (const b of bytes) bin += String.fromCharCode(b);
+  return btoa(bin).replace(/\+/g, "-").replace(/\//g, "_").replace(/=+$/, "");
+}
+
+export function decodeRequest(text) {
+  const b64 = text.replace(/-/g, "+").replace(/_/g, "/");
+  const bin = atob(b64 + "=".repeat((4 - (b64.length % 4)) % 4));
+  const bytes = Uint8Array.from(bin, (c) => c.charCodeAt(0));
+  return JSON.parse(new TextDecoder().decode(bytes));
 }

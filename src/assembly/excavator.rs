@@ -6,7 +6,10 @@
 //! cylinder lengths. Nothing is differenced.
 
 use super::kinematics::{Chain, G, P};
-use super::{Chamber, Derived, ExcavatorAssembly, GroundSprings, OilProperties, StaticReactions};
+use super::{
+    Chamber, CylinderGeometry, Derived, ExcavatorAssembly, GroundSprings, OilProperties,
+    PoseGeometry, StaticReactions,
+};
 use crate::error::{human, Violation};
 use crate::model::excavator::{
     Attachment, ClearanceReading, Cylinder, ExcavatorModel, Footprint, GroundLaw,
@@ -646,7 +649,35 @@ pub fn assemble(
         k,
     };
     check_assembled(&system, at)?;
+    let drawing = chain
+        .drawing(&[0.0; 6])
+        .ok_or_else(|| internal("the kinematics cannot be evaluated"))?;
+    let names = ["boom", "stick", "bucket"];
+    let mass_x = lin.points.iter().map(|pt| pt.mass * pt.at.x).sum::<f64>() / total_mass;
+    let mass_z = lin.points.iter().map(|pt| pt.mass * pt.at.z).sum::<f64>() / total_mass;
+    let geometry = PoseGeometry {
+        joints_m: drawing.joints,
+        angles_rad: drawing.phi.to_vec(),
+        cylinders: drawing
+            .cylinders
+            .into_iter()
+            .zip(names)
+            .filter_map(|(c, name)| {
+                c.map(|c| CylinderGeometry {
+                    name: name.into(),
+                    base_m: c.base,
+                    rod_m: c.rod,
+                    linkage_m: c.linkage,
+                })
+            })
+            .collect(),
+        mass_centre_m: [mass_x, mass_z],
+        half_gauge_m: a,
+        shoe_width_m: s.shoe_width_m,
+        ground_z_m: -h,
+    };
     let assembly = ExcavatorAssembly {
+        geometry,
         total_mass_kg: total_mass,
         derived,
         statics,

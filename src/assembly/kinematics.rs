@@ -116,6 +116,26 @@ pub struct Chain {
     points: Vec<(f64, Location)>,
 }
 
+/// One cylinder as drawn: base pin, rod pin (the four-bar's J) and, for a four-bar
+/// linkage, its guide pivot G, joint J and bucket pin K [m].
+#[derive(Debug, Clone, PartialEq)]
+pub struct DrawnCylinder {
+    pub base: [f64; 2],
+    pub rod: [f64; 2],
+    pub linkage: Option<[[f64; 2]; 3]>,
+}
+
+/// The chain as drawn at one q ([`Chain::drawing`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Drawing {
+    /// O1 … O5, then the tooth tip [m].
+    pub joints: Vec<[f64; 2]>,
+    /// φ1 … φ5 [rad].
+    pub phi: [f64; 5],
+    /// Boom, stick, bucket; None for a cylinder given by its moment arm.
+    pub cylinders: Vec<Option<DrawnCylinder>>,
+}
+
 /// The chain evaluated at one q.
 #[derive(Debug, Clone, Copy)]
 pub struct Frames<D> {
@@ -311,6 +331,46 @@ impl Chain {
             }
             CylGeom::Arm { arm, length } => Some(q[i + 3] * *arm + *length),
         }
+    }
+
+    /// What a drawing of the machine needs at q: the joints O1 … O5 and the tooth tip,
+    /// the members' absolute angles, and per cylinder (boom, stick, bucket) its two pins
+    /// and, for a four-bar linkage, the guide pivot G, the joint J and the bucket pin K.
+    /// None where the bucket linkage cannot close. A cylinder given by its moment arm has
+    /// no pins to draw.
+    pub fn drawing(&self, q: &[f64; 6]) -> Option<Drawing> {
+        let f = self.frames(q);
+        let xz = |p: P<f64>| [p.x, p.z];
+        let mut cylinders = Vec::with_capacity(3);
+        for (i, c) in self.cylinders.iter().enumerate() {
+            cylinders.push(match c {
+                CylGeom::Pins { base, rod } => Some(DrawnCylinder {
+                    base: xz(Self::point(&f, base.0, base.1)),
+                    rod: xz(Self::point(&f, rod.0, rod.1)),
+                    linkage: None,
+                }),
+                CylGeom::FourBar { base, g, k, .. } => {
+                    let j = xz(self.link_j(i, &f)?);
+                    Some(DrawnCylinder {
+                        base: xz(Self::point(&f, base.0, base.1)),
+                        rod: j,
+                        linkage: Some([
+                            xz(Self::point(&f, g.0, g.1)),
+                            j,
+                            xz(Self::point(&f, k.0, k.1)),
+                        ]),
+                    })
+                }
+                CylGeom::Arm { .. } => None,
+            });
+        }
+        let mut joints: Vec<[f64; 2]> = f.origin.iter().map(|p| xz(*p)).collect();
+        joints.push(xz(f.tip));
+        Some(Drawing {
+            joints,
+            phi: f.phi,
+            cylinders,
+        })
     }
 
     /// Every mass point (m, position) at q: the five member centres first, then lumped

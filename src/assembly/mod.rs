@@ -52,6 +52,45 @@ pub struct ExcavatorAssembly {
     pub oil: OilProperties,
     /// Remarks a user should read (e.g. K indefinite: statically unstable pose).
     pub notes: Vec<String>,
+    /// The machine at rest in the X-Z plane, for drawing it.
+    pub geometry: PoseGeometry,
+}
+
+/// The machine at rest in the X-Z plane (docs/model.md §1-§2), every point from the same
+/// chain the model is assembled from (`src/assembly/kinematics.rs`): what a client needs to
+/// draw it, and to check its own kinematics against.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct PoseGeometry {
+    /// The joints O1 … O5 (O1 the L1 mass centre, the origin) and then the bucket's tooth
+    /// tip, (X, Z) [m].
+    pub joints_m: Vec<[f64; 2]>,
+    /// The members' absolute in-plane angles φ1 … φ5 [rad].
+    pub angles_rad: Vec<f64>,
+    /// The cylinders drawn pin to pin (one entry per group; none for a cylinder given by
+    /// its moment arm).
+    pub cylinders: Vec<CylinderGeometry>,
+    /// The whole machine's mass centre (X, Z) [m].
+    pub mass_centre_m: [f64; 2],
+    /// Half the track gauge a [m]: the near track at X = +a, the far one at −a.
+    pub half_gauge_m: f64,
+    /// Width of a track shoe [m].
+    pub shoe_width_m: f64,
+    /// Z of the shoes' bottom, the ground at rest [m] (−`support.centre_height_m`).
+    pub ground_z_m: f64,
+}
+
+/// One cylinder at rest: its pins and, for a four-bar linkage, G, J and K.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct CylinderGeometry {
+    /// `boom`, `stick` or `bucket`.
+    pub name: String,
+    /// Base pin (X, Z) [m].
+    pub base_m: [f64; 2],
+    /// Rod pin (X, Z) [m]; for a four-bar linkage the joint J.
+    pub rod_m: [f64; 2],
+    /// Four-bar linkage: guide pivot G, joint J, bucket pin K (X, Z) [m].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub linkage_m: Option<[[f64; 2]; 3]>,
 }
 
 /// One derived quantity.

@@ -270,15 +270,15 @@ impl Indicators {
         (near, far)
     }
 
-    /// Add one sample. `exact` is the state [q, q̇]; returns the far-track reaction for an
-    /// excavator.
+    /// Add one sample. `exact` is the state [q, q̇]; returns the track reactions (near,
+    /// far) for an excavator.
     pub fn push(
         &mut self,
         t: f64,
         exact: &[f64],
         direct: Option<&[f64]>,
         classical: &[f64],
-    ) -> Option<f64> {
+    ) -> Option<(f64, f64)> {
         self.samples += 1;
         for (i, acc) in self.coords.iter_mut().enumerate() {
             let q = exact[i];
@@ -316,7 +316,7 @@ impl Indicators {
         if !outside.is_empty() {
             s.invalid_from = Some((t, outside));
         }
-        Some(far)
+        Some((near, far))
     }
 
     fn relative(diff: f64, scale: f64) -> f64 {

@@ -129,6 +129,7 @@ mod tests {
             exact: vec![0.5, -1e-300],
             direct: Some(vec![0.25, 2.0]),
             far_track_n: None,
+            near_track_n: None,
         })
     }
 

@@ -9,7 +9,7 @@ use super::PublishedLimits;
 use crate::model::RunRequest;
 use crate::pipeline::{self, Prepared};
 use axum::extract::rejection::PathRejection;
-use axum::extract::{FromRequest, Path, Request, State};
+use axum::extract::{FromRequest, Path, RawQuery, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
@@ -97,12 +97,43 @@ pub async fn modes(
     streaming::respond(&state, permit, prepared, Job::Modes, format)
 }
 
-/// `POST /v1/validate`: 204 when the request would run.
+/// The answer of `POST /v1/validate?report=body`: the verdict in the body, with 200.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct ValidationReport {
+    /// Whether the request would run.
+    pub valid: bool,
+    /// Why not: the problem document `POST /v1/runs` would answer with.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub problem: Option<crate::problem::Problem>,
+}
+
+/// `POST /v1/validate`: 204 when the request would run, else the problem (400, 422). With
+/// `?report=body` a refusal of the request itself is a 200 carrying the problem
+/// ([`ValidationReport`]), for a client checking as its user types (a page whose console
+/// would log every 422 as a failed resource); the transport's refusals (413, 415, 503)
+/// keep their status.
 pub async fn validate(
     State(state): Shared,
+    RawQuery(query): RawQuery,
     JsonBody(body): JsonBody,
-) -> Result<StatusCode, ApiError> {
-    prepare(&state, body).await.map(|_| StatusCode::NO_CONTENT)
+) -> Result<Response, ApiError> {
+    let report = query
+        .as_deref()
+        .is_some_and(|q| q.split('&').any(|kv| kv == "report=body"));
+    match prepare(&state, body).await {
+        Ok(_) if report => Ok(Json(ValidationReport {
+            valid: true,
+            problem: None,
+        })
+        .into_response()),
+        Ok(_) => Ok(StatusCode::NO_CONTENT.into_response()),
+        Err(e @ ApiError::Input(_)) if report => Ok(Json(ValidationReport {
+            valid: false,
+            problem: Some(e.problem()),
+        })
+        .into_response()),
+        Err(e) => Err(e),
+    }
 }
 
 /// One embedded example in `GET /v1/examples`.

@@ -3,7 +3,7 @@
 //! response types; this module only adds paths, media types and status codes. `api/` in
 //! the repository holds the document for the default limits; a test keeps it current.
 
-use super::handlers::{ExampleLink, Health};
+use super::handlers::{ExampleLink, Health, ValidationReport};
 use super::PublishedLimits;
 use crate::events::Event;
 use crate::model::RunRequest;
@@ -167,6 +167,7 @@ pub fn document(published: &PublishedLimits) -> Value {
     let _ = c.schema::<crate::model::Limits>();
     let examples_ref = c.schema::<Vec<ExampleLink>>();
     let health_ref = c.schema::<Health>();
+    let report_ref = c.schema::<ValidationReport>();
     let sweep_ref = c.schema::<crate::sweep::SweepRequest>();
     let sweep_event = c.schema::<crate::sweep::SweepEvent>();
     let measure_ref = c.schema::<crate::measure::MeasurementRequest>();
@@ -240,11 +241,17 @@ pub fn document(published: &PublishedLimits) -> Value {
             "summary": "Validate a run request without running it",
             "security": security,
             "requestBody": body,
+            "parameters": [{
+                "name": "report", "in": "query", "required": false,
+                "schema": { "type": "string", "enum": ["body"] },
+                "description": "`body`: answer 200 with the verdict (and the problem of a refused request) in the body instead of 204 / 400 / 422, for a client checking as its user types."
+            }],
             "responses": refused(&[
                 ("204", json!({
                     "description": "The request is valid and within the limits.",
                     "headers": { "x-request-id": { "$ref": "#/components/headers/RequestId" } }
                 })),
+                ("200", ok_json("With `report=body`: whether the request would run, and the problem when not.", report_ref)),
             ])
         }},
         "/v1/sweeps": { "post": {

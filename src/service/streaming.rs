@@ -431,6 +431,7 @@ mod tests {
             exact: vec![t],
             direct: None,
             far_track_n: None,
+            near_track_n: None,
         })
     }
 

@@ -20,7 +20,12 @@ import {
   lineColumn,
   parseError,
   prettyJson,
+  fieldMessage,
+  plausibility,
+  encodeRequest,
+  decodeRequest,
 } from "../../web/lib.js";
+import { chainOf, drawing } from "../../web/kinematics.js";
 import { FIELDS, OIL } from "../../web/fields.js";
 
 test("JSON pointers follow RFC 6901 escaping", () => {
@@ -82,13 +87,15 @@ test("numbers are formatted for tables and inputs", () => {
   assert.equal(displayUnit("rad").unit, "°");
 });
 
-test("CSV of samples has one header and one row per sample", () => {
-  const csv = samplesCsv({
+test("CSV of every run shown: a unit in every header, one row per sample and run", () => {
+  const run = (label, k) => ({
+    label,
     coordinates: ["theta0", "theta1"],
+    units: ["m", "rad"],
     t: [0, 0.005],
     exact: [
       [0, 0],
-      [1e-4, -2e-4],
+      [1e-4 * k, -2e-4],
     ],
     direct: [
       [0, 0],
@@ -96,13 +103,83 @@ test("CSV of samples has one header and one row per sample", () => {
     ],
     far: [4e4, 3.9e4],
   });
+  const csv = samplesCsv([run("80 °C", 1), run("90, hot", 2)]);
   assert.equal(
     csv,
-    "t_s,theta0_exact,theta1_exact,theta0_direct,theta1_direct,far_track_n\n" +
-      "0,0,0,0,0,40000\n0.005,0.0001,-0.0002,0.00011,-0.0002,39000\n",
+    "run,t [s],theta0 exact [m],theta1 exact [rad],theta0 direct [m],theta1 direct [rad],far_track [N]\n" +
+      "80 °C,0,0,0,0,0,40000\n80 °C,0.005,0.0001,-0.0002,0.00011,-0.0002,39000\n" +
+      '"90, hot",0,0,0,0,0,40000\n"90, hot",0.005,0.0002,-0.0002,0.00011,-0.0002,39000\n',
   );
-  const exactOnly = samplesCsv({ coordinates: ["q"], t: [0], exact: [[1]], direct: [], far: [null] });
-  assert.equal(exactOnly, "t_s,q_exact\n0,1\n");
+  const exactOnly = samplesCsv({ label: "", coordinates: ["q"], units: ["-"], t: [0], exact: [[1]], direct: [], far: [null] });
+  assert.equal(exactOnly, "run,t [s],q exact [-]\n,0,1\n");
+  const nonlinear = samplesCsv({ label: "a", coordinates: ["theta0"], units: ["m"], t: [0], exact: [[1]], nonlinear: [[2]], nlLift: [0.5] });
+  assert.equal(nonlinear, "run,t [s],theta0 exact [m],theta0 nonlinear [m],far_track_lift nonlinear [m]\na,0,1,2,0.5\n");
+});
+
+test("a message at a field reads in the field's unit and the form's words", () => {
+  const eRo = FIELDS.find((f) => f.id === "ground-modulus");
+  assert.equal(fieldMessage("must be positive, got -5.5e8", eRo, -5.5e8), "must be positive, got −550 MN/m³");
+  assert.equal(fieldMessage("must be positive, got -550000000", eRo, -5.5e8), "must be positive, got −550 MN/m³");
+  // Other numbers (limits) are left alone.
+  assert.equal(fieldMessage("at most 1e12", eRo, 5), "at most 1e12");
+  const temp = FIELDS.find((f) => f.id === "oil-temperature");
+  assert.equal(
+    fieldMessage("200 °C lies outside 60-100 °C, the validity range of the bulk-modulus law; give bulk_modulus_pa directly", temp, 200),
+    "200 °C lies outside 60-100 °C, the validity range of the bulk-modulus law; choose Oil given by “E_u and η directly”",
+  );
+});
+
+test("implausible values are found, plausible ones are not", () => {
+  const ok = {
+    model: { pose_deg: { theta3: 35, theta4: 0, theta5: -120 }, support: { reaction_modulus_n_per_m3: 5.5e8 } },
+    initial: { velocity: { theta3: -2 } },
+    sampling: { t_end_s: 10, interval_s: 0.005 },
+    direct: { rtol: 1e-8 },
+  };
+  assert.deepEqual(plausibility(ok), {});
+  const bad = structuredClone(ok);
+  bad.model.pose_deg.theta3 = 720;
+  bad.model.pose_deg.theta5 = -400;
+  bad.direct.rtol = 1e-30;
+  bad.initial.velocity = {};
+  const w = plausibility(bad);
+  assert.deepEqual(Object.keys(w).sort(), ["/direct/rtol", "/initial/velocity/theta3", "/model/pose_deg/theta3", "/model/pose_deg/theta5"]);
+  assert.match(w["/model/pose_deg/theta3"], /as at 0°/);
+  assert.match(w["/model/pose_deg/theta5"], /as at −40°/);
+});
+
+test("a request survives the trip through a link", () => {
+  const r = { model: { kind: "excavator", note: "θ3o = 35° — ü" }, sampling: { t_end_s: 10 } };
+  const text = encodeRequest(r);
+  assert.match(text, /^[A-Za-z0-9_-]+$/);
+  assert.deepEqual(decodeRequest(text), r);
+});
+
+test("the page's kinematics: rigid members, the chain of eq. 4, the four-bar closes", async () => {
+  const { readFileSync } = await import("node:fs");
+  const request = JSON.parse(readFileSync(new URL("../../api/examples/excavator-16t.json", import.meta.url)));
+  const chain = chainOf(request.model);
+  const rest = drawing(chain, [0, 0, 0, 0, 0, 0]);
+  const dist = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1]);
+  // O1 at the origin, O2 s1 above it, the boom as long as s3.
+  assert.deepEqual(rest.joints[0], [0, 0]);
+  assert.ok(Math.abs(dist(rest.joints[2], rest.joints[3]) - Math.hypot(...request.model.members[2].s_m)) < 1e-12);
+  // θ3 turns everything beyond O3 about O3, lengths kept; θ0 lifts everything.
+  const moved = drawing(chain, [0.01, 0, 0, 0.1, 0, 0]);
+  for (const k of [3, 4, 5]) {
+    const r0 = dist(rest.joints[k], rest.joints[2]);
+    const r1 = dist(moved.joints[k], moved.joints[2]);
+    assert.ok(Math.abs(r0 - r1) < 1e-12, `joint ${k + 1} keeps its distance to O3`);
+  }
+  assert.ok(Math.abs(moved.joints[1][1] - rest.joints[1][1] - 0.01) < 1e-12);
+  // The bucket linkage: |GJ| and |JK| are the links' lengths.
+  const fb = request.model.cylinders.bucket.attachment.four_bar;
+  const [G, J, K] = rest.cylinders[2].linkage;
+  assert.ok(Math.abs(dist(G, J) - fb.guide_link_m) < 1e-12);
+  assert.ok(Math.abs(dist(J, K) - fb.connecting_link_m) < 1e-12);
+  // The mass centre lies between the tracks at rest (the machine stands).
+  assert.ok(Math.abs(rest.massCentre[0]) < chain.halfGauge);
+  assert.equal(chainOf({ kind: "matrices" }), null);
 });
 
 test("the curl command posts request.json to this origin", () => {

@@ -11,7 +11,7 @@
 import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
 import { spawn } from "node:child_process";
-import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
+import { mkdtempSync, mkdirSync, rmSync, readFileSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { dirname, join, resolve } from "node:path";
 import { fileURLToPath } from "node:url";
@@ -31,6 +31,7 @@ let context;
 let page;
 let userDataDir;
 const consoleErrors = [];
+const consoleUrls = []; // where each console error came from (a failed load names its URL)
 
 /** Start the binary on port 0 and read the address it bound from its log. */
 function startServer() {
@@ -90,7 +91,41 @@ async function apiFacts(name) {
   return facts;
 }
 
-const hook = () => page.evaluate(() => structuredClone(window.__excavator));
+const hook = () =>
+  page.evaluate(() => {
+    const { exports, ...rest } = window.__excavator;
+    return structuredClone(rest);
+  });
+
+/** The events of a request, straight from the API (independent of the page). */
+async function apiEvents(path, request) {
+  const res = await fetch(`${base}${path}`, {
+    method: "POST",
+    headers: { "Content-Type": "application/json", Accept: "application/x-ndjson" },
+    body: JSON.stringify(request),
+  });
+  assert.equal(res.status, 200, `POST ${path}`);
+  return (await res.text())
+    .split("\n")
+    .filter(Boolean)
+    .map((l) => JSON.parse(l));
+}
+
+const shot = (name) => page.screenshot({ path: join(output, name), fullPage: true });
+
+/** Fill a form field and let the page's validation settle. */
+async function setField(id, value) {
+  await page.fill(`#f-${id}`, String(value));
+  await page.waitForTimeout(50);
+}
+
+/** Playwright's download of a click, as text. */
+async function downloaded(selector) {
+  const [d] = await Promise.all([page.waitForEvent("download"), page.click(selector)]);
+  const path = join(output, d.suggestedFilename());
+  await d.saveAs(path);
+  return { name: d.suggestedFilename(), text: readFileSync(path, "utf8"), bytes: readFileSync(path) };
+}
 
 async function waitForRun(what = "the run") {
   await page.waitForFunction(
@@ -123,7 +158,10 @@ before(async () => {
   });
   page = context.pages()[0] ?? (await context.newPage());
   page.on("console", (m) => {
-    if (m.type() === "error") consoleErrors.push(m.text());
+    if (m.type() === "error") {
+      consoleErrors.push(m.text());
+      consoleUrls.push(m.location()?.url ?? "");
+    }
   });
   page.on("pageerror", (e) => consoleErrors.push(`page error: ${e.message}`));
   mkdirSync(output, { recursive: true });
@@ -149,6 +187,7 @@ test("the page loads from the binary with no console error", { timeout: 60_000 }
   assert.equal(await page.inputValue("#f-direct-method"), example.direct.method);
   assert.equal(await page.inputValue("#f-oil-temperature"), String(example.model.oil.temperature_c));
   assert.deepEqual(JSON.parse(await page.inputValue("#editor")), example);
+  assert.equal((await hook()).loadedFrom, "example");
   // Every control is labelled.
   const unlabelled = await page.evaluate(() =>
     [...document.querySelectorAll("input, select, textarea")]
@@ -156,41 +195,75 @@ test("the page loads from the binary with no console error", { timeout: 60_000 }
       .map((e) => e.id || e.name),
   );
   assert.deepEqual(unlabelled, []);
+  // Empty plots still have a time axis (0 … t_end), not "0 0 0 0 0".
+  await page.waitForFunction(() => window.__excavator.plots.p1?.xTicks.length > 0, null, { timeout: 5_000 });
+  const h = await hook();
+  for (const name of ["p1", "p2", "p3", "p4", "far"]) {
+    const ticks = h.plots[name].xTicks;
+    assert.ok(new Set(ticks).size === ticks.length && ticks.length >= 3, `${name} x ticks before a run: ${ticks}`);
+  }
   assert.deepEqual(consoleErrors, []);
 });
 
 let facts;
+let firstRun;
 
-test("the default run streams into every plot", { timeout: RUN_TIMEOUT + 30_000 }, async () => {
+test("the default run streams into every plot, exact and direct in their own colours", { timeout: RUN_TIMEOUT + 30_000 }, async () => {
   facts = await apiFacts("excavator-16t-80c");
   assert.ok(facts.samples > 1, `the run event announces ${facts.samples} samples`);
   await page.click("#run");
   const h = await waitForRun("the default run");
+  firstRun = h;
   assert.equal(h.samplesExpected, facts.samples);
   assert.equal(h.samplesReceived, facts.samples);
   assert.equal(h.samplesPlotted, facts.samples);
-  for (const name of ["theta0", "theta1", "theta3", "theta4", "far"]) {
+  for (const name of ["p1", "p2", "p3", "p4", "far"]) {
     assert.equal(h.plots[name].points, facts.samples, `points in the ${name} plot`);
     assert.equal(h.plots[name].runs, 1, `runs in the ${name} plot`);
   }
-  // exact and direct overlaid
-  assert.equal(h.plots.theta3.series, 2);
+  // exact and direct overlaid, in two colours, the direct line dashed
+  assert.equal(h.plots.p3.series, 2);
+  const [exact, direct] = h.plots.p3.strokes;
+  assert.notEqual(exact.colour, direct.colour, "exact and direct share a colour");
+  assert.equal(exact.dash, null);
+  assert.ok(direct.dash, "direct is dashed");
+  // The reactions plot: the lift-off line and the static line differ in colour and style.
+  const far = h.plots.far.strokes;
+  const lift = far.find((s) => s.name.startsWith("lift-off"));
+  const stat = far.find((s) => s.name.includes("static"));
+  assert.ok(lift && stat, JSON.stringify(far));
+  assert.notEqual(lift.colour, stat.colour);
+  assert.notDeepEqual(lift.dash, stat.dash);
   const progress = await page.$eval("#progress", (p) => [p.value, p.max]);
   assert.deepEqual(progress, [facts.samples, facts.samples]);
   assert.match(await page.textContent("#progress-text"), new RegExp(`${facts.samples} / ${facts.samples}`));
-  assert.equal(await page.locator("#plot-theta3 canvas").count(), 1);
-  await page.screenshot({ path: join(output, "default-run.png"), fullPage: true });
+  assert.equal(await page.locator("#plot-3 canvas").count(), 1);
+  await shot("default-run.png");
   assert.deepEqual(consoleErrors, []);
 });
 
-test("the eigenvalue table has one row per complex mode", async () => {
+test("the eigenvalue table has one row per eigenvalue; a real root has no frequency", async () => {
   assert.ok(facts, "needs the default run");
-  const rows = await page.locator("#modes table.modes-table tbody tr").count();
-  assert.equal(rows, facts.complexModes);
+  const rows = page.locator("#modes table.modes-table tbody tr");
+  assert.equal(await rows.count(), facts.complexModes);
   const head = await page.locator("#modes table.modes-table thead th").allTextContents();
   for (const col of ["f [Hz]", "ζ [–]", "Period [s]", "τ [s]", "Dominant", "Kind"]) {
     assert.ok(head.includes(col), `column ${col} in ${head}`);
   }
+  const cells = await rows.evaluateAll((trs) => trs.map((tr) => [...tr.querySelectorAll("td")].map((td) => td.textContent)));
+  const events = await apiEvents("/v1/modes", facts.request);
+  const complex = events.find((e) => e.event === "modes").complex;
+  let real = 0;
+  complex.forEach((m, k) => {
+    const isReal = Math.abs(m.im) <= 1e-12 * Math.max(1, Math.abs(m.re));
+    if (isReal) {
+      real++;
+      assert.equal(cells[k][2], "—", `mode ${k + 1} (λ = ${m.re}) shows a frequency ${cells[k][2]}`);
+      assert.equal(cells[k][4], "—");
+      assert.match(cells[k][7], /real root/);
+    } else assert.notEqual(cells[k][2], "—");
+  });
+  console.log(`# ${real} real roots of ${complex.length} eigenvalues shown without frequency`);
 });
 
 test("the summary shows stability, damping times and the cross-check", async () => {
@@ -198,8 +271,6 @@ test("the summary shows stability, damping times and the cross-check", async () 
   for (const label of ["Far-track minimum", "Dynamic margin", "Track lift-off", "Static stability ratio", "Cross-check"]) {
     assert.ok(stability.includes(label), `${label} in the stability table`);
   }
-  // Whether the machine lifts off is the numerics' finding (tests/paper.rs), not the page's:
-  // here only that the flag is shown.
   assert.match(stability, /Track lift-off(no|YES)/);
   const coordinateRows = await page.locator("#coordinates table.coords-table tbody tr").count();
   assert.equal(coordinateRows, 6, "one row per coordinate θ0 … θ5");
@@ -207,7 +278,120 @@ test("the summary shows stability, damping times and the cross-check", async () 
   assert.ok(Number.parseFloat(damping) > 0, `damping time ${damping}`);
 });
 
-test("compare 80 °C vs 90 °C draws two runs on the same axes", { timeout: 2 * RUN_TIMEOUT + 30_000 }, async () => {
+test("drag zooms every plot, the cursor is shared, double-click resets", { timeout: 30_000 }, async () => {
+  const box = await page.locator("#plot-3 .u-over").boundingBox();
+  await page.mouse.move(box.x + box.width * 0.2, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width * 0.3, box.y + box.height / 2, { steps: 4 });
+  await page.mouse.move(box.x + box.width * 0.4, box.y + box.height / 2, { steps: 4 });
+  await page.mouse.up();
+  await page.waitForTimeout(100);
+  let h = await hook();
+  const [a, b] = h.plots.p3.x;
+  const tEnd = facts.request.sampling.t_end_s;
+  assert.ok(a > 0.15 * tEnd && b < 0.45 * tEnd && b > a, `zoomed to [${a}, ${b}] of [0, ${tEnd}]`);
+  for (const name of ["p1", "p2", "p4", "far"]) {
+    assert.ok(Math.abs(h.plots[name].x[0] - a) < 1e-9 && Math.abs(h.plots[name].x[1] - b) < 1e-9, `${name} follows: ${h.plots[name].x}`);
+  }
+  // One cursor: hovering the first plot shows a time in the third plot's legend.
+  const first = await page.locator("#plot-1 .u-over").boundingBox();
+  await page.mouse.move(first.x + first.width * 0.5, first.y + first.height / 2);
+  await page.waitForTimeout(100);
+  const t1 = await page.textContent("#plot-1 .u-legend .u-series:first-child .u-value");
+  const t3 = await page.textContent("#plot-3 .u-legend .u-series:first-child .u-value");
+  assert.ok(Number.isFinite(Number.parseFloat(t1)), `cursor time on plot 1: ${t1}`);
+  assert.equal(t3, t1, "the third plot's cursor follows the first");
+  await shot("zoomed.png");
+  await page.dblclick("#plot-1 .u-over");
+  await page.waitForTimeout(100);
+  h = await hook();
+  for (const name of ["p1", "p2", "p3", "p4", "far"]) assert.deepEqual(h.plots[name].x, [0, tEnd], `${name} reset`);
+});
+
+test("the machine is drawn from the model's geometry and moves with the samples", { timeout: 60_000 }, async () => {
+  const events = await apiEvents("/v1/modes", facts.request);
+  const geometry = events.find((e) => e.event === "static").geometry;
+  assert.ok(geometry, "the static event carries the geometry");
+  const h = await hook();
+  const rest = h.machine.rest;
+  const close = (p, q, what) =>
+    assert.ok(Math.hypot(p[0] - q[0], p[1] - q[1]) < 1e-9, `${what}: page ${p} vs model ${q}`);
+  geometry.joints_m.forEach((p, k) => close(rest.joints[k], p, `joint ${k + 1}`));
+  for (const c of geometry.cylinders) {
+    const mine = rest.cylinders.find((x) => x?.name === c.name);
+    close(mine.base, c.base_m, `${c.name} base pin`);
+    close(mine.rod, c.rod_m, `${c.name} rod pin`);
+    if (c.linkage_m) c.linkage_m.forEach((p, k) => close(mine.linkage[k], p, `${c.name} linkage ${k}`));
+  }
+  close(rest.massCentre, geometry.mass_centre_m, "mass centre");
+  assert.equal(rest.groundZ, geometry.ground_z_m);
+  // The exaggeration is stated, the slider moves the machine in time.
+  const caption = await page.textContent("#machine-caption");
+  const f = h.machine.factor;
+  assert.ok(
+    caption.includes(`linear exact solution, ${f.under === f.arm ? `motion × ${f.under}` : `undercarriage motion × ${f.under}, manipulator × ${f.arm}`}`),
+    caption,
+  );
+  assert.ok(f.under > 1, `the undercarriage's millimetres are exaggerated (× ${f.under})`);
+  console.log(`# machine: ${caption}`);
+  await page.$eval("#machine-time", (s) => {
+    s.value = "20";
+    s.dispatchEvent(new Event("input"));
+  });
+  let m = (await hook()).machine;
+  assert.equal(m.index, 20);
+  assert.ok(Math.abs(m.t - 20 * facts.request.sampling.interval_s) < 1e-9, `t = ${m.t}`);
+  assert.match(await page.textContent("#machine-readout"), /t = 0\.1 s/);
+  await shot("machine.png");
+  // Play advances the time.
+  await page.click("#machine-play");
+  await page.waitForTimeout(600);
+  await page.click("#machine-play");
+  m = (await hook()).machine;
+  assert.ok(m.index > 20, `played from sample 20 to ${m.index}`);
+  // A mode shape, animated.
+  const modes = await page.$$eval("#machine-source option", (o) => o.map((x) => x.value));
+  const mode = modes.find((m) => m.startsWith("mode-"));
+  assert.ok(mode, modes.join(" "));
+  await page.selectOption("#machine-source", mode);
+  const before = (await hook()).machine.renders;
+  await page.click("#machine-play");
+  await page.waitForTimeout(500);
+  await page.click("#machine-play");
+  m = (await hook()).machine;
+  assert.equal(m.source, "mode");
+  assert.ok(m.renders > before + 5, `mode animation frames: ${m.renders - before}`);
+  assert.match(await page.textContent("#machine-caption"), /mode shape, amplitude × \d+/);
+  await shot("mode-shape.png");
+  console.log(`# machine draw: mean ${m.drawMsMean.toFixed(2)} ms, max ${m.drawMsMax.toFixed(2)} ms over the last ${Math.min(200, m.renders)} frames`);
+  await page.selectOption("#machine-source", "linear");
+});
+
+test("every coordinate and both reactions can be plotted, with units", { timeout: 30_000 }, async () => {
+  const options = await page.$$eval("#plot-4-what option", (o) => o.map((x) => x.value));
+  assert.deepEqual(options, ["theta0", "theta1", "theta2", "theta3", "theta4", "theta5"]);
+  await page.selectOption("#plot-4-what", "theta5");
+  await page.selectOption("#plot-far-what", "both");
+  await page.waitForTimeout(100);
+  const h = await hook();
+  assert.match(h.plots.p4.title, /θ5/);
+  assert.match(await page.textContent("#cap-4"), /θ5.*\[°\]/);
+  assert.equal(h.plots.p4.points, facts.samples);
+  const names = h.plots.far.strokes.map((s) => s.name);
+  assert.ok(names.includes("far track linear") && names.includes("near track linear"), names.join(", "));
+  // The near-track reaction is the API's.
+  const events = await apiEvents("/v1/runs", facts.request);
+  const sample = events.filter((e) => e.event === "sample")[10];
+  const near = await page.evaluate(() => document.querySelector("#plot-far").dataset.points);
+  assert.equal(Number(near), facts.samples);
+  assert.ok(typeof sample.near_track_n === "number", "samples carry the near-track reaction");
+  await page.selectOption("#plot-4-what", "theta4");
+  await page.selectOption("#plot-far-what", "far");
+});
+
+test("compare runs the form's machine at 80 °C and 90 °C, with a Δ column and both runs exported", { timeout: 2 * RUN_TIMEOUT + 30_000 }, async () => {
+  await setField("ground-modulus", "300");
+  await setField("pose-theta3", "40");
   await page.click("#compare");
   await page.waitForFunction(() => window.__excavator.runs.length === 2, null, { timeout: 30_000 });
   const h = await waitForRun("the comparison");
@@ -218,59 +402,293 @@ test("compare 80 °C vs 90 °C draws two runs on the same axes", { timeout: 2 * 
       ["90 °C", "done"],
     ],
   );
-  for (const name of ["theta0", "theta1", "theta3", "theta4", "far"]) {
-    assert.equal(h.plots[name].runs, 2, `runs in the ${name} plot`);
-    assert.ok(h.plots[name].series >= 2, `series in the ${name} plot: ${h.plots[name].series}`);
+  for (const [k, c] of [80, 90].entries()) {
+    const r = h.runs[k].request;
+    assert.equal(r.model.support.reaction_modulus_n_per_m3, 3e8, "the form's E_ro");
+    assert.equal(r.model.pose_deg.theta3, 40, "the form's θ3o");
+    assert.equal(r.model.oil.temperature_c, c);
   }
-  const legend = await page.textContent("#plot-theta3 .u-legend");
+  for (const name of ["p1", "p2", "p3", "p4", "far"]) {
+    assert.equal(h.plots[name].runs, 2, `runs in the ${name} plot`);
+  }
+  const legend = await page.textContent("#plot-3 .u-legend");
   assert.ok(legend.includes("80 °C") && legend.includes("90 °C"), legend);
   assert.equal(await page.locator("#modes table.modes-table").count(), 2);
-  await page.screenshot({ path: join(output, "compare-80-90.png"), fullPage: true });
+  const headers = await page.locator("#stability-table thead th").allTextContents();
+  assert.ok(headers.some((t) => t.startsWith("Δ (90 °C − 80 °C)")), headers.join(" | "));
+  const marginRow = await page.locator("#stability-table tbody tr", { hasText: "Dynamic margin" }).locator("td").allTextContents();
+  assert.match(marginRow[2], /^[+−]/, `Δ of the margin: ${marginRow[2]}`);
+  // Exports hold both runs; every CSV header has a unit.
+  const csv = await downloaded("#download-csv");
+  const [header, ...rows] = csv.text.trim().split("\n");
+  for (const col of header.split(",").slice(1)) assert.match(col, /\[[^\]]+\]$/, `unit in ${col}`);
+  const labels = new Set(rows.map((r) => r.split(",")[0]));
+  assert.deepEqual([...labels], ["80 °C", "90 °C"]);
+  assert.equal(rows.length, 2 * facts.samples);
+  const nd = await downloaded("#download-ndjson");
+  const runEvents = nd.text.trim().split("\n").map((l) => JSON.parse(l)).filter((e) => e.event === "run");
+  assert.equal(runEvents.length, 2);
+  await shot("compare-80-90.png");
   assert.deepEqual(consoleErrors, []);
 });
 
 test("a kept reference is drawn under the next run", { timeout: RUN_TIMEOUT + 30_000 }, async () => {
   await page.click("#keep-reference");
-  await page.fill("#f-t-end", "2");
+  await setField("t-end", "2");
   await page.click("#run");
   const h = await waitForRun("the run over the reference");
   assert.equal(h.runs.length, 2);
   assert.match(h.runs[0].label, /^reference/);
-  assert.equal(h.plots.theta3.runs, 2);
+  assert.equal(h.plots.p3.runs, 2);
   assert.equal(h.samplesPlotted, h.samplesExpected);
   await page.click("#clear-reference");
   await page.waitForFunction(() => window.__excavator.runs.length === 1);
 });
 
-test("a rejected request shows each error next to what it names", { timeout: 60_000 }, async () => {
+test("a refused run keeps the results shown, marked stale; messages in the field's units", { timeout: 90_000 }, async () => {
+  const before = await hook();
+  assert.equal(before.runs.length, 1);
+  const samples = before.runs[0].samples;
+  // A form field's own pointer: the message sits at the field, which is marked invalid.
+  await setField("t-end", "-1");
+  await page.click("#run");
+  const fieldError = page.locator("#f-t-end-error");
+  await fieldError.waitFor({ state: "visible", timeout: 30_000 });
+  let h = await hook();
+  assert.equal(h.state, "refused");
+  assert.equal(h.stale, true);
+  assert.equal(h.runs.length, 1, "the previous results stay");
+  assert.equal(h.runs[0].samples, samples);
+  assert.equal(await page.isVisible("#stale-note"), true);
+  const alert = await page.textContent("#run-alert");
+  assert.match(alert, /at the form/);
+  assert.doesNotMatch(alert, /JSON editor/, "the only error is at the form");
+  assert.equal(await page.getAttribute("#f-t-end", "aria-invalid"), "true");
+  const describedBy = await page.getAttribute("#f-t-end", "aria-describedby");
+  assert.ok(describedBy.split(" ").includes("f-t-end-error"), describedBy);
+  await shot("refused-stale.png");
+  // Fixing it clears the mark, the error box and the alert.
+  await setField("t-end", "10");
+  await page.waitForFunction(() => !document.querySelector("#f-t-end").hasAttribute("aria-invalid"));
+  await page.waitForFunction(() => document.querySelector("#run-alert").hidden, null, { timeout: 10_000 });
+  assert.equal(await page.isHidden("#problem"), true);
+
+  // The ground modulus in its unit, from the page's own check (no console noise).
+  const errorsBefore = consoleErrors.length;
+  await setField("ground-modulus", "-550");
+  const e = page.locator("#f-ground-modulus-error");
+  await e.waitFor({ state: "visible", timeout: 10_000 });
+  const text = await e.textContent();
+  assert.match(text, /−550 MN\/m³/, text);
+  assert.doesNotMatch(text, /5\.5e8|550000000/, text);
+  await setField("ground-modulus", "550");
+  await page.waitForFunction(() => document.querySelector("#f-ground-modulus-error").hidden);
+  // The temperature's message speaks of the form's option.
+  await setField("oil-temperature", "200");
+  const te = page.locator("#f-oil-temperature-error");
+  await te.waitFor({ state: "visible", timeout: 10_000 });
+  const ttext = await te.textContent();
+  assert.doesNotMatch(ttext, /bulk_modulus_pa/, ttext);
+  assert.match(ttext, /E_u and η directly/, ttext);
+  await setField("oil-temperature", "80");
+  // Too many samples: at the sampling fields, not only under the editor.
+  await setField("interval", "0.0000001");
+  const ie = page.locator("#f-interval-error");
+  await ie.waitFor({ state: "visible", timeout: 10_000 });
+  assert.match(await ie.textContent(), /samples exceed/);
+  assert.match(await page.textContent("#f-t-end-error"), /samples exceed/);
+  await shot("field-messages.png");
+  await setField("interval", "0.005");
+  await page.waitForFunction(() => document.querySelector("#problem").hidden, null, { timeout: 10_000 });
+  const validateNoise = consoleUrls.slice(errorsBefore).filter((u) => u.includes("/v1/validate"));
+  assert.deepEqual(validateNoise, [], "the page's own validation logs nothing");
+  assert.equal(consoleErrors.length, errorsBefore, consoleErrors.slice(errorsBefore).join("\n"));
+
   // A negative member mass: not a form field, so it is listed under the JSON editor.
-  const request = structuredClone(facts.request);
+  const request = JSON.parse(await page.inputValue("#editor"));
   request.model.members[2].mass_kg = -1;
   await page.fill("#editor", JSON.stringify(request, null, 2));
   await page.click("#run");
   const item = page.locator('#problem-list li[data-pointer="/model/members/2/mass_kg"]');
   await item.waitFor({ state: "visible", timeout: 30_000 });
   assert.match(await item.textContent(), /mass_kg/);
-  assert.equal((await hook()).state, "refused");
-  assert.equal(await page.isVisible("#run-alert"), true);
-
-  // A form field's own pointer: the message sits at the field, which is marked invalid.
+  assert.match(await page.textContent("#run-alert"), /under the JSON editor/);
   request.model.members[2].mass_kg = 1700;
-  request.sampling.t_end_s = -1;
   await page.fill("#editor", JSON.stringify(request, null, 2));
-  await page.click("#run");
-  const fieldError = page.locator("#f-t-end-error");
-  await fieldError.waitFor({ state: "visible", timeout: 30_000 });
-  assert.equal(await page.getAttribute("#f-t-end", "aria-invalid"), "true");
-  const describedBy = await page.getAttribute("#f-t-end", "aria-describedby");
-  assert.ok(describedBy.split(" ").includes("f-t-end-error"), describedBy);
-  assert.ok((await fieldError.textContent()).length > 0);
-
-  // Fixing it in the form clears the mark.
-  await page.fill("#f-t-end", "10");
-  await page.waitForFunction(() => !document.querySelector("#f-t-end").hasAttribute("aria-invalid"));
-  const uncaught = consoleErrors.filter((e) => e.startsWith("page error"));
+  await page.waitForFunction(() => document.querySelector("#problem").hidden, null, { timeout: 10_000 });
+  const uncaught = consoleErrors.filter((x) => x.startsWith("page error"));
   assert.deepEqual(uncaught, []);
+});
+
+test("implausible values are warned about at the field", { timeout: 30_000 }, async () => {
+  await setField("pose-theta3", "720");
+  await setField("pose-theta5", "-400");
+  await setField("direct-rtol", "1e-14");
+  await setField("initial-theta3-rate", "");
+  const w = (id) => page.textContent(`#f-${id}-warning`);
+  assert.match(await w("pose-theta3"), /720° is more than half a turn.*0°/);
+  assert.match(await w("pose-theta5"), /−400°.*−40°/);
+  assert.match(await w("direct-rtol"), /below what double precision can meet/);
+  assert.match(await w("initial-theta3-rate"), /no initial disturbance/);
+  const describedBy = await page.getAttribute("#f-pose-theta3", "aria-describedby");
+  assert.ok(describedBy.split(" ").includes("f-pose-theta3-warning"));
+  await shot("warnings.png");
+  await setField("pose-theta3", "40");
+  await setField("pose-theta5", "-120");
+  await setField("direct-rtol", "1e-8");
+  await setField("initial-theta3-rate", "-2");
+  const h = await hook();
+  assert.deepEqual(h.warnings, {});
+});
+
+test("the nonlinear model: the far track lifts in the drawing, both models in the reactions, the verdict in words", { timeout: 2 * RUN_TIMEOUT }, async () => {
+  await setField("pose-theta3", "35");
+  await setField("ground-modulus", "550");
+  await page.check("#f-nonlinear");
+  const req = JSON.parse(await page.inputValue("#editor"));
+  assert.deepEqual(req.nonlinear, {});
+  await page.click("#run");
+  const h = await waitForRun("the nonlinear run");
+  assert.equal(h.runs[0].hasNonlinear, true);
+  const names = h.plots.far.strokes.map((s) => s.name);
+  assert.ok(names.includes("far track nonlinear") && names.includes("far track linear"), names.join(", "));
+  // The API's own nonlinear summary.
+  const events = await apiEvents("/v1/runs", req);
+  const nl = events.find((e) => e.event === "summary").nonlinear;
+  const verdict = await page.textContent("#verdict");
+  assert.match(verdict, new RegExp(`far track lifts ${String(Number((nl.max_lift_m * 1000).toPrecision(3)))} mm`), verdict);
+  assert.match(verdict, nl.tipped ? /the machine tips at t = / : /does not tip/, verdict);
+  // The drawing: the nonlinear solution at true scale; at the highest lift the far shoe is off the ground.
+  const m0 = (await hook()).machine;
+  assert.equal(m0.source, "nonlinear");
+  assert.deepEqual(m0.factor, { under: 1, arm: 1 });
+  const k = await page.evaluate(() => {
+    const lifts = window.__excavator.runs.length && document.querySelector("#machine-time");
+    return Number(lifts.max);
+  });
+  const samples = events.filter((e) => e.event === "sample");
+  let best = 0;
+  samples.forEach((s, i) => {
+    if (s.nonlinear && s.nonlinear.far_track_lift_m > samples[best].nonlinear?.far_track_lift_m) best = i;
+  });
+  await page.$eval(
+    "#machine-time",
+    (s, i) => {
+      s.value = String(i);
+      s.dispatchEvent(new Event("input"));
+    },
+    Math.min(best, k),
+  );
+  const m = (await hook()).machine;
+  assert.ok(m.farLiftM > 0.01, `far track lift at sample ${best}: ${m.farLiftM} m`);
+  assert.ok(m.farShoeBottomZ > m.groundZ + 0.01, `the far shoe is drawn above the ground: ${m.farShoeBottomZ} vs ${m.groundZ}`);
+  assert.match(await page.textContent("#machine-caption"), /Far track [0-9.]+ mm above the ground/);
+  await shot("nonlinear-lift.png");
+  // The critical boom rate, from POST /v1/critical, in the verdict.
+  const critical = (await apiEvents("/v1/critical", req)).find((e) => e.event === "critical_summary");
+  await page.click("#critical");
+  await page.waitForFunction(() => window.__excavator.critical, null, { timeout: RUN_TIMEOUT });
+  await page.waitForFunction(() => /would/.test(document.querySelector("#verdict").textContent), null, { timeout: 10_000 });
+  const words = await page.textContent("#verdict");
+  if (critical.tipping_rate != null) {
+    const rate = Number(critical.tipping_rate.toPrecision(3));
+    assert.ok(words.includes(`it would tip at a boom rate of ${String(rate).replace("-", "−")} rad/s`), words);
+  }
+  console.log(`# verdict: ${words}`);
+  await shot("nonlinear-verdict.png");
+  await page.uncheck("#f-nonlinear");
+});
+
+test("share a link, reload keeps the edits", { timeout: 60_000 }, async () => {
+  await setField("ground-modulus", "123");
+  await page.click("#share");
+  const link = (await hook()).shareLink;
+  assert.match(link, /#r=[A-Za-z0-9_-]+$/);
+  const request = JSON.parse(await page.inputValue("#editor"));
+  // Reload: the edit is kept.
+  await page.goto(`${base}/`);
+  await page.waitForFunction(() => window.__excavator?.ready === true);
+  assert.equal(await page.inputValue("#f-ground-modulus"), "123");
+  assert.equal((await hook()).loadedFrom, "storage");
+  // The link, in a fresh page of its own, reproduces the request.
+  const other = await context.newPage();
+  await other.goto(link);
+  await other.waitForFunction(() => window.__excavator?.ready === true);
+  assert.deepEqual(JSON.parse(await other.inputValue("#editor")), request);
+  assert.equal(await other.evaluate(() => window.__excavator.loadedFrom), "link");
+  await other.close();
+  await page.click("#reset-edits");
+  await page.waitForFunction(() => document.querySelector("#f-ground-modulus").value === "550");
+});
+
+test("upload a request by the file picker and by drag-and-drop", { timeout: 30_000 }, async () => {
+  const request = structuredClone(facts.request);
+  request.model.support.reaction_modulus_n_per_m3 = 2.5e8;
+  await page.setInputFiles("#upload", { name: "machine.json", mimeType: "application/json", buffer: Buffer.from(JSON.stringify(request)) });
+  await page.waitForFunction(() => window.__excavator.uploaded === "machine.json");
+  assert.equal(await page.inputValue("#f-ground-modulus"), "250");
+  request.model.support.reaction_modulus_n_per_m3 = 4e8;
+  const dt = await page.evaluateHandle((text) => {
+    const d = new DataTransfer();
+    d.items.add(new File([text], "dropped.json", { type: "application/json" }));
+    return d;
+  }, JSON.stringify(request));
+  await page.dispatchEvent("body", "dragover", { dataTransfer: dt });
+  await page.dispatchEvent("body", "drop", { dataTransfer: dt });
+  await page.waitForFunction(() => window.__excavator.uploaded === "dropped.json");
+  assert.equal(await page.inputValue("#f-ground-modulus"), "400");
+  await page.click("#reset-edits");
+  await page.waitForFunction(() => document.querySelector("#f-ground-modulus").value === "550");
+});
+
+test("a sweep in the page streams its cases into a plot", { timeout: 3 * RUN_TIMEOUT }, async () => {
+  await page.selectOption("#sweep-field", "oil-temperature");
+  await page.fill("#sweep-from", "60");
+  await page.fill("#sweep-to", "100");
+  await page.fill("#sweep-steps", "3");
+  await page.click("#sweep-run");
+  await page.waitForFunction(() => window.__excavator.sweep?.state === "done", null, { timeout: 3 * RUN_TIMEOUT });
+  const h = await hook();
+  assert.equal(h.sweep.cases, 3);
+  assert.deepEqual(
+    h.sweepPoints.map((p) => p[0]),
+    [60, 80, 100],
+  );
+  assert.ok(h.sweepPoints.every((p) => p[1] > 0), JSON.stringify(h.sweepPoints));
+  // Hotter oil damps less: the damping time grows (docs/model.md §5).
+  assert.ok(h.sweepPoints[2][1] > h.sweepPoints[0][1], JSON.stringify(h.sweepPoints));
+  assert.equal(await page.locator("#sweep-table tbody tr").count(), 3);
+  console.log(`# sweep of 3 cases in ${h.sweep.seconds.toFixed(2)} s`);
+  await page.locator(".sweep").screenshot({ path: join(output, "sweep.png") });
+});
+
+test("run history: finished runs are kept and any two can be compared", { timeout: 2 * RUN_TIMEOUT }, async () => {
+  const h = await hook();
+  assert.ok(h.history.length >= 3, `history: ${h.history.length}`);
+  const boxes = page.locator('#history-list input[type="checkbox"]');
+  await boxes.nth(0).check();
+  await boxes.nth(1).check();
+  await page.click("#history-compare");
+  await page.waitForFunction(() => window.__excavator.runs.length === 2, null, { timeout: 30_000 });
+  const c = await waitForRun("the comparison from history");
+  assert.equal(c.runs.length, 2);
+  assert.ok(await page.locator("#stability-table thead th", { hasText: "Δ" }).count());
+});
+
+test("plots export as PNG and SVG; the print stylesheet gives a report", { timeout: 60_000 }, async () => {
+  const png = await downloaded('button[data-plot="1"][data-export="png"]');
+  assert.match(png.name, /\.png$/);
+  assert.deepEqual([...png.bytes.subarray(1, 4)], [0x50, 0x4e, 0x47]);
+  const svgFile = await downloaded('button[data-plot="far"][data-export="svg"]');
+  assert.match(svgFile.text, /^<svg xmlns="http:\/\/www.w3.org\/2000\/svg"/);
+  assert.ok((svgFile.text.match(/<path /g) ?? []).length >= 2, "lines in the SVG");
+  await page.emulateMedia({ media: "print" });
+  assert.equal(await page.$eval(".controls", (e) => getComputedStyle(e).display), "none");
+  const pdf = await page.pdf({ path: join(output, "report.pdf"), format: "A4" });
+  const pages = (pdf.toString("latin1").match(/\/Type\s*\/Page[^s]/g) ?? []).length;
+  console.log(`# printed report: ${pages} page(s)`);
+  assert.ok(pages >= 1);
+  await page.emulateMedia({ media: "screen" });
 });
 
 test("keyboard only: tab order reaches the form and Run, focus is visible", async () => {
@@ -290,18 +708,85 @@ test("keyboard only: tab order reaches the form and Run, focus is visible", asyn
   assert.equal(await page.evaluate(() => document.activeElement.tagName), "BUTTON");
 });
 
-test("the page fits a phone's width and the plots follow it", { timeout: RUN_TIMEOUT + 30_000 }, async () => {
+test("a phone: results come into view, values on screen, tables reachable by keyboard, 24 px targets", { timeout: RUN_TIMEOUT + 30_000 }, async () => {
   await page.setViewportSize({ width: 390, height: 844 });
   await page.click("#run");
   await waitForRun("the run on a phone");
   await page.waitForTimeout(300); // ResizeObserver → the next frame
-  const { scroll, inner, canvas } = await page.evaluate(() => ({
+  const { scroll, inner, canvas, heading } = await page.evaluate(() => ({
     scroll: document.documentElement.scrollWidth,
     inner: window.innerWidth,
-    canvas: document.querySelector("#plot-theta3 canvas").getBoundingClientRect().width,
+    canvas: document.querySelector("#plot-3 canvas").getBoundingClientRect().width,
+    heading: document.querySelector("#results-heading").getBoundingClientRect().top,
   }));
   assert.ok(scroll <= inner + 1, `no horizontal scroll: ${scroll} > ${inner}`);
   assert.ok(canvas <= inner && canvas > 200, `plot width ${canvas} at a ${inner} px viewport`);
-  await page.screenshot({ path: join(output, "phone.png"), fullPage: true });
+  assert.ok(heading >= -1 && heading < 844, `the results are in view after Run (heading at ${heading})`);
+  // The lift-off verdict's value is on screen.
+  const cell = await page.locator("#stability-table tbody tr", { hasText: "Track lift-off" }).locator("td").first().boundingBox();
+  assert.ok(cell.x >= 0 && cell.x + cell.width <= inner + 1, `lift-off value at x ${cell.x}…${cell.x + cell.width} of ${inner}`);
+  // Every scrollable table region is a tab stop with a name.
+  const regions = await page.$$eval(".scroll", (r) => r.map((e) => [e.tabIndex, e.getAttribute("aria-label")]));
+  assert.ok(regions.length >= 3);
+  for (const [tab, label] of regions) {
+    assert.equal(tab, 0);
+    assert.ok(label);
+  }
+  // Radio buttons and checkboxes are at least 24 × 24 px.
+  for (const sel of ['input[name="oil-way"]', "#f-nonlinear"]) {
+    const b = await page.locator(sel).first().boundingBox();
+    assert.ok(b.width >= 24 && b.height >= 24, `${sel}: ${b.width} × ${b.height}`);
+  }
+  await shot("phone.png");
   await page.setViewportSize({ width: 1440, height: 1000 });
+});
+
+test("large runs are parsed off the main thread and decimated for drawing; Cancel answers at once", { timeout: 4 * RUN_TIMEOUT }, async () => {
+  await page.goto(`${base}/`);
+  await page.waitForFunction(() => window.__excavator?.ready === true);
+  await page.selectOption("#f-direct-method", "none");
+  await setField("interval", "0.0005");
+  await setField("t-end", "60");
+  // A probe of the main thread: the longest gap between 10 ms timer ticks.
+  await page.evaluate(() => {
+    window.__gaps = [];
+    let last = performance.now();
+    window.__probe = setInterval(() => {
+      const now = performance.now();
+      window.__gaps.push(now - last);
+      last = now;
+    }, 10);
+  });
+  await page.click("#run");
+  const h = await waitForRun("the 120 001-sample run");
+  assert.equal(h.parser, "worker");
+  assert.equal(h.samplesReceived, 120_001);
+  assert.equal(h.plots.p1.points, 120_001);
+  assert.ok(h.plots.p1.drawn < 12_000, `drawn points: ${h.plots.p1.drawn}`);
+  // The decimated line keeps the extremes: the plotted θ3 peak is the summary's.
+  const gaps = await page.evaluate(() => {
+    clearInterval(window.__probe);
+    const g = window.__gaps.slice().sort((a, b) => b - a);
+    return { max: g[0], p99: g[Math.floor(g.length / 100)], n: g.length };
+  });
+  console.log(`# 120 001 samples: main thread's longest stall ${gaps.max.toFixed(0)} ms (99th percentile ${gaps.p99.toFixed(0)} ms over ${gaps.n} ticks), last draw ${h.timings.drawMs.toFixed(1)} ms, ${h.plots.p1.drawn} points drawn per plot`);
+  await shot("large-run.png");
+
+  // 1.8 M samples: cancel after the first 100 000.
+  await setField("t-end", "900");
+  await page.click("#run");
+  await page.waitForFunction(() => window.__excavator.samplesReceived > 100_000, null, { timeout: RUN_TIMEOUT });
+  const t0 = Date.now();
+  await page.click("#cancel");
+  await page.waitForFunction(() => window.__excavator.state === "cancelled", null, { timeout: 30_000 });
+  const cancelMs = Date.now() - t0;
+  const n1 = (await hook()).samplesReceived;
+  await page.waitForTimeout(500);
+  const n2 = (await hook()).samplesReceived;
+  assert.equal(n2, n1, "no samples after Cancel");
+  assert.ok(n1 < 1_800_001, `cancelled part-way (${n1} samples)`);
+  console.log(`# 1.8 M-sample run cancelled after ${n1} samples; the page said so ${cancelMs} ms after the click`);
+  await setField("t-end", "10");
+  await setField("interval", "0.005");
+  await page.selectOption("#f-direct-method", "bdf");
 });

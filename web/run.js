@@ -1,0 +1,150 @@
+// One run: its request, the raw NDJSON lines (for the download) and what they said,
+// collected as they stream in. Plotted series are kept in display units per coordinate.
+
+import { displayUnit } from "./lib.js";
+
+let runCounter = 0;
+
+export const nextRunNumber = () => runCounter + 1;
+
+export class Run {
+  constructor(label, request) {
+    this.id = ++runCounter;
+    this.label = label;
+    this.request = request;
+    this.lines = [];
+    this.state = "running";
+    this.coordinates = [];
+    this.units = [];
+    this.expected = 0;
+    this.interval = 0;
+    this.tEnd = 0;
+    this.t = [];
+    this.exactRows = [];
+    this.directRows = [];
+    this.nonlinearRows = []; // q of the nonlinear model, or null
+    this.far = []; // far-track reaction [N], linear model
+    this.near = [];
+    this.nlFar = []; // nonlinear model's reactions [N] and far-track lift [m]
+    this.nlNear = [];
+    this.nlLift = [];
+    this.nlX1 = [];
+    this.hasDirect = false;
+    this.hasNonlinear = false;
+    this.critical = null; // the critical_summary of POST /v1/critical, when asked for
+    this.run = this.system = this.modes = this.static = this.summary = this.error = null;
+  }
+
+  handle(ev) {
+    switch (ev.event) {
+      case "run":
+        this.run = ev;
+        this.coordinates = ev.coordinates ?? [];
+        this.expected = ev.samples ?? 0;
+        this.interval = ev.sampling?.interval_s ?? 0;
+        this.tEnd = ev.sampling?.t_end_s ?? 0;
+        this.hasDirect = (ev.direct?.method ?? "none") !== "none";
+        this.hasNonlinear = ev.nonlinear != null;
+        break;
+      case "system":
+        this.system = ev;
+        this.units = ev.units ?? [];
+        if (ev.coordinates) this.coordinates = ev.coordinates;
+        break;
+      case "modes":
+        this.modes = ev;
+        break;
+      case "static":
+        this.static = ev;
+        break;
+      case "sample":
+        this.sample(ev);
+        break;
+      case "summary":
+        this.summary = ev;
+        this.state = "done";
+        break;
+      case "error":
+        this.error = ev;
+        this.state = "failed";
+        break;
+      default:
+        break; // events added later are kept in `lines` and otherwise ignored
+    }
+  }
+
+  sample(ev) {
+    this.t.push(ev.t);
+    this.exactRows.push(ev.exact);
+    this.directRows.push(ev.direct ?? null);
+    this.far.push(ev.far_track_n ?? null);
+    this.near.push(ev.near_track_n ?? null);
+    const nl = ev.nonlinear;
+    this.nonlinearRows.push(nl?.q ?? null);
+    this.nlFar.push(nl ? nl.far_track_n : null);
+    this.nlNear.push(nl ? nl.near_track_n : null);
+    this.nlLift.push(nl ? nl.far_track_lift_m : null);
+    this.nlX1.push(nl ? nl.x1_m : null);
+  }
+
+  /** A batch of samples as columns (worker.js): the same as `sample` for each row. */
+  samples(b) {
+    const w = b.width;
+    const nw = w + 4;
+    const val = (x) => (Number.isNaN(x) ? null : x);
+    for (let k = 0; k < b.n; k++) {
+      this.t.push(b.t[k]);
+      this.exactRows.push(b.exact.subarray(k * w, (k + 1) * w));
+      this.directRows.push(b.direct && !Number.isNaN(b.direct[k * w]) ? b.direct.subarray(k * w, (k + 1) * w) : null);
+      this.far.push(val(b.far[k]));
+      this.near.push(val(b.near[k]));
+      const has = b.nl && !Number.isNaN(b.nl[k * nw + w]);
+      this.nonlinearRows.push(has ? b.nl.subarray(k * nw, k * nw + w) : null);
+      this.nlX1.push(has ? b.nl[k * nw + w] : null);
+      this.nlNear.push(has ? b.nl[k * nw + w + 1] : null);
+      this.nlFar.push(has ? b.nl[k * nw + w + 2] : null);
+      this.nlLift.push(has ? b.nl[k * nw + w + 3] : null);
+    }
+    this.lines.push(b.text);
+  }
+
+  /** The unit of a coordinate and its display conversion (m -> mm, rad -> °). */
+  unitOf(name) {
+    const i = this.coordinates.indexOf(name);
+    return displayUnit(this.units[i] ?? (name === "theta0" || name === "x1" ? "m" : "rad"));
+  }
+
+  /**
+   * A series in display units: `coordinate` with `model` exact, direct or nonlinear;
+   * or a reaction (`far`, `near`, `nl-far`, `nl-near`) in kN. Cached per length.
+   */
+  series(key) {
+    this.cache ??= new Map();
+    let values = this.cache.get(key);
+    if (!values) this.cache.set(key, (values = []));
+    if (values.length === this.t.length) return values;
+    const [kind, name] = key.split(":");
+    if (kind === "reaction") {
+      const src = { far: this.far, near: this.near, "nl-far": this.nlFar, "nl-near": this.nlNear }[name] ?? [];
+      for (let k = values.length; k < this.t.length; k++) values.push(src[k] == null ? null : src[k] / 1000);
+    } else {
+      const i = this.coordinates.indexOf(name);
+      const { scale } = this.unitOf(name);
+      const rows = kind === "exact" ? this.exactRows : kind === "direct" ? this.directRows : this.nonlinearRows;
+      for (let k = values.length; k < this.t.length; k++) {
+        const row = rows[k];
+        values.push(i >= 0 && row ? row[i] * scale : null);
+      }
+    }
+    return values;
+  }
+
+  /** The far-track reaction at rest [N], from the static event or the summary. */
+  farStatic() {
+    return this.static?.reactions?.far_track_n ?? this.summary?.stability?.far_track_static_n ?? null;
+  }
+
+  nearStatic() {
+    return this.static?.reactions?.near_track_n ?? null;
+  }
+}
