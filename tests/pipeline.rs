@@ -413,8 +413,8 @@ fn static_geometry_and_track_reactions_agree_with_the_statics() {
     assert_eq!(joints.len(), 6, "O1 … O5 and the tip");
     assert_eq!(joints[0], serde_json::json!([0.0, 0.0]), "O1 is the origin");
     let members = request["model"]["members"].as_array().unwrap();
-    for i in 0..5 {
-        let (p, q) = (&joints[i], &joints[i + 1]);
+    for (i, pair) in joints.windows(2).enumerate() {
+        let (p, q) = (&pair[0], &pair[1]);
         let len = ((q[0].as_f64().unwrap() - p[0].as_f64().unwrap()).powi(2)
             + (q[1].as_f64().unwrap() - p[1].as_f64().unwrap()).powi(2))
         .sqrt();

@@ -75,7 +75,11 @@ async function streamRun(run, signal, onAccepted) {
       schedule();
     },
     samples(batch) {
+      const t0 = performance.now();
       run.samples(batch);
+      const ms = performance.now() - t0;
+      hook.timings.batchMsMax = Math.max(hook.timings.batchMsMax ?? 0, ms);
+      hook.timings.batches = (hook.timings.batches ?? 0) + 1;
       schedule();
     },
   });
@@ -146,8 +150,16 @@ async function execute(runs, show) {
     state.abort = null;
     setRunning(false);
     tablesDirty = true;
-    schedule();
+    drawNow();
   }
+}
+
+/** Draw at once (the end of a run: what the page says must match what it shows). */
+function drawNow() {
+  clearTimeout(pendingDraw);
+  pendingDraw = 0;
+  if (frame) cancelAnimationFrame(frame);
+  draw();
 }
 
 /** On a phone the results are below the form: bring them into view when a run starts. */
@@ -335,6 +347,7 @@ function draw() {
         label: runs.length > 1 ? r.label : "",
         t: r.t,
         interval: r.interval,
+        expected: r.expected,
         lines: [
           { name: `${name} exact`, values: r.series(`exact:${name}`), colour: colours[k].exact },
           ...(r.hasDirect ? [{ name: `${name} direct`, values: r.series(`direct:${name}`), dash: [6, 4], colour: colours[k].direct }] : []),
@@ -358,7 +371,7 @@ function draw() {
         if (st !== null) lines.push({ name: `${tr} static`, constant: st / 1000, dash: [2, 3], width: 1.5, colour: STATIC_COLOUR });
       }
       if (k === 0) lines.push({ name: "lift-off (R = 0)", constant: 0, colour: LIFT_OFF_COLOUR, width: 1.5, shared: true });
-      return { id: r.id, label: runs.length > 1 ? r.label : "", t: r.t, interval: r.interval, lines };
+      return { id: r.id, label: runs.length > 1 ? r.label : "", t: r.t, interval: r.interval, expected: r.expected, lines };
     }),
     xMax,
   );
@@ -383,7 +396,10 @@ function draw() {
     tablesDirty = false;
     drawTables(runs);
   }
-  hook.timings.drawMs = performance.now() - t0;
+  const ms = performance.now() - t0;
+  hook.timings.drawMs = ms;
+  hook.timings.drawMsMax = Math.max(hook.timings.drawMsMax ?? 0, ms);
+  hook.timings.draws = (hook.timings.draws ?? 0) + 1;
 }
 
 function drawProgress(run) {

@@ -23,9 +23,14 @@ const fileLabel = (runs) =>
 /** The runs an export holds: every run shown. */
 const exported = () => shownRuns().filter((r) => r.lines.length);
 
-export function ndjsonText(runs) {
-  return runs.map((r) => r.lines.join("\n") + "\n").join("");
+/** The streams as received, one run after the other (a Blob: sample batches are bytes). */
+export function ndjsonBlob(runs) {
+  const parts = [];
+  for (const r of runs) for (const l of r.lines) parts.push(typeof l === "string" ? `${l}\n` : l);
+  return new Blob(parts, { type: "application/x-ndjson" });
 }
+
+export const ndjsonText = (runs) => ndjsonBlob(runs).text();
 
 export function csvText(runs) {
   return samplesCsv(
@@ -48,7 +53,7 @@ export function csvText(runs) {
 
 export function onDownloadNdjson() {
   const runs = exported();
-  if (runs.length) download(`excavator-run-${fileLabel(runs)}.ndjson`, "application/x-ndjson", ndjsonText(runs));
+  if (runs.length) download(`excavator-run-${fileLabel(runs)}.ndjson`, "application/x-ndjson", ndjsonBlob(runs));
 }
 
 export function onDownloadCsv() {

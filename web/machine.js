@@ -101,8 +101,9 @@ export class MachineView {
     const prev = this.source.value;
     this.source.replaceChildren(...want.map(([value, text]) => el("option", { value, text })));
     // A new run starts on its best view (the nonlinear solution when it has one).
-    const fresh = this.sourcesRun !== run?.id;
+    const fresh = this.sourcesRun !== run?.id || this.sourcesNonlinear !== Boolean(run?.hasNonlinear);
     this.sourcesRun = run?.id;
+    this.sourcesNonlinear = Boolean(run?.hasNonlinear);
     const keep = !fresh && want.some((w) => w[0] === prev) ? prev : run?.hasNonlinear ? "nonlinear" : "linear";
     this.source.value = keep;
   }
@@ -190,27 +191,29 @@ export class MachineView {
     }
     const run = this.run;
     if (!run?.t.length) return { under: 1, arm: 1 };
-    // The largest excursions of the run so far, kept up to date as samples arrive (every
-    // 8th sample is enough to choose a scale).
+    // The largest excursions of the run so far, kept up to date as samples arrive.
     if (this.autoRun !== run.id) {
       this.autoRun = run.id;
       this.autoDone = 0;
       this.autoPeak = { under: 0, arm: 0 };
     }
     if (this.autoDone < run.t.length) {
-      const names = ["theta0", "theta1", "theta2", "theta3", "theta4", "theta5"];
-      const idx = names.map((c) => run.coordinates.indexOf(c));
-      const ix1 = run.coordinates.indexOf("x1");
+      // First-order bounds, constant time per sample: the tracks move by |θ0| + r|θ1| + |x1|
+      // (r: the shoes' farthest edge from O1), the tooth tip by Σ |θi| |tip − Oi|.
+      const at = (c) => run.coordinates.indexOf(c);
+      const [i0, i1, i3, i4, i5, ix] = ["theta0", "theta1", "theta3", "theta4", "theta5", "x1"].map(at);
+      const r = Math.hypot(this.chain.halfGauge + this.chain.shoeWidth / 2, this.chain.centreHeight);
+      const j = this.rest.joints;
+      const arm = (k) => Math.hypot(j[5][0] - j[k][0], j[5][1] - j[k][1]);
+      const [l3, l4, l5] = [arm(2), arm(3), arm(4)];
       const peak = this.autoPeak;
-      let k = this.autoDone;
-      for (; k < run.t.length; k += 8) {
+      const v = (row, i) => (i >= 0 ? Math.abs(row[i]) : 0);
+      for (let k = this.autoDone; k < run.t.length; k++) {
         const row = run.exactRows[k];
-        const q = idx.map((i) => (i >= 0 ? row[i] : 0));
-        const x1 = ix1 >= 0 ? row[ix1] : 0;
-        peak.under = Math.max(peak.under, this.reach([q[0], q[1], 0, 0, 0, 0], x1, "tracks"));
-        peak.arm = Math.max(peak.arm, this.reach([0, 0, 0, q[3], q[4], q[5]]));
+        peak.under = Math.max(peak.under, v(row, i0) + r * v(row, i1) + v(row, ix));
+        peak.arm = Math.max(peak.arm, l3 * v(row, i3) + l4 * v(row, i4) + l5 * v(row, i5));
       }
-      this.autoDone = k;
+      this.autoDone = run.t.length;
       this.auto = { under: niceFactor(peak.under, 0.08), arm: niceFactor(peak.arm, 0.35) };
     }
     return this.auto;

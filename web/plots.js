@@ -32,27 +32,35 @@ export const MAX_POINTS = 6000;
  * The samples a decimated plot keeps: per bucket of consecutive samples its first, and
  * the lowest and highest of every line (so no peak is lost), in time order.
  */
+/** Samples per bucket so that `total` samples of `lines` lines draw about MAX_POINTS. */
+export function bucketSize(total, lines) {
+  return Math.max(1, Math.ceil(total / Math.max(1, Math.floor(MAX_POINTS / (1 + 2 * Math.max(1, lines))))));
+}
+
+/** The samples a bucket [s, e) keeps: its ends and every line's lowest and highest. */
+export function bucketKeep(cols, s, e) {
+  const bucket = new Set([s, e - 1]);
+  for (const v of cols) {
+    let lo = -1;
+    let hi = -1;
+    for (let i = s; i < e; i++) {
+      const y = v[i];
+      if (y == null) continue;
+      if (lo < 0 || y < v[lo]) lo = i;
+      if (hi < 0 || y > v[hi]) hi = i;
+    }
+    if (lo >= 0) bucket.add(lo).add(hi);
+  }
+  return [...bucket].sort((a, b) => a - b);
+}
+
+/** Every bucket's kept samples, in time order (the whole series at once). */
 export function decimation(data) {
   const n = data[0].length;
   const cols = data.slice(1).filter((c) => c.constant === undefined);
-  const per = Math.max(1, Math.ceil(n / Math.max(1, Math.floor(MAX_POINTS / (1 + 2 * Math.max(1, cols.length))))));
+  const per = bucketSize(n, cols.length);
   const keep = [];
-  for (let s = 0; s < n; s += per) {
-    const e = Math.min(n, s + per);
-    const bucket = new Set([s, e - 1]);
-    for (const v of cols) {
-      let lo = -1;
-      let hi = -1;
-      for (let i = s; i < e; i++) {
-        const y = v[i];
-        if (y == null) continue;
-        if (lo < 0 || y < v[lo]) lo = i;
-        if (hi < 0 || y > v[hi]) hi = i;
-      }
-      if (lo >= 0) bucket.add(lo).add(hi);
-    }
-    keep.push(...[...bucket].sort((a, b) => a - b));
-  }
+  for (let s = 0; s < n; s += per) keep.push(...bucketKeep(cols, s, Math.min(n, s + per)));
   return keep;
 }
 
@@ -132,7 +140,7 @@ export class TimePlot {
       this.xMax,
       lines.map(({ run, line }) => [run.id, run.label, line.colour, line.name, line.dash ?? null]),
     ]);
-    const data = this.data(runs, lines);
+    const data = this.data(runs, lines, signature);
     if (signature !== this.signature || !this.chart) {
       this.signature = signature;
       this.build(lines, data);
@@ -148,14 +156,26 @@ export class TimePlot {
     this.el.dataset.runs = String(this.runCount);
   }
 
-  data(runs, lines) {
+  data(runs, lines, signature) {
     const d = this.fullData(runs, lines);
     const n = d[0].length;
     this.drawn = n;
     // Constant lines (static value, lift-off) are filled at the length drawn.
     const fill = (cols, len) => cols.map((c) => (c && c.constant !== undefined ? new Array(len).fill(c.constant) : c));
-    if (n <= MAX_POINTS) return fill(d, n);
-    const idx = decimation(d);
+    const total = Math.max(n, ...runs.map((r) => r.expected ?? 0));
+    if (total <= MAX_POINTS) return fill(d, n);
+    // Decimated, bucket by bucket as samples arrive: a bucket's extremes never change
+    // once it is complete, so each frame reads only the new samples.
+    const cols = d.slice(1).filter((c) => c.constant === undefined);
+    const per = bucketSize(total, cols.length);
+    const appending = d[0] === this.dec?.x && this.dec.sig === signature && this.dec.per === per && this.dec.done <= n;
+    if (!appending) this.dec = { x: d[0], sig: signature, per, done: 0, keep: [] };
+    const dec = this.dec;
+    while (dec.done + per <= n) {
+      for (const i of bucketKeep(cols, dec.done, dec.done + per)) dec.keep.push(i);
+      dec.done += per;
+    }
+    const idx = dec.done < n ? dec.keep.concat(bucketKeep(cols, dec.done, n)) : dec.keep;
     this.drawn = idx.length;
     return fill(
       d.map((col) => {

@@ -12,7 +12,7 @@ export class Run {
     this.id = ++runCounter;
     this.label = label;
     this.request = request;
-    this.lines = [];
+    this.lines = []; // the stream as received: event lines (strings) and sample batches (UTF-8 bytes, newline-terminated)
     this.state = "running";
     this.coordinates = [];
     this.units = [];
@@ -105,7 +105,7 @@ export class Run {
       this.nlFar.push(has ? b.nl[k * nw + w + 2] : null);
       this.nlLift.push(has ? b.nl[k * nw + w + 3] : null);
     }
-    this.lines.push(b.text);
+    this.lines.push(b.bytes);
   }
 
   /** The unit of a coordinate and its display conversion (m -> mm, rad -> °). */

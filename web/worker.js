@@ -5,12 +5,13 @@
 //
 // page -> worker: {type: "start", path, body} | {type: "cancel"}
 // worker -> page: {type: "accepted"} | {type: "problem", problem} | {type: "event", line, event}
-//   | {type: "samples", n, t, exact, direct, far, near, nl, text} | {type: "end"}
+//   | {type: "samples", n, t, exact, direct, far, near, nl, bytes} | {type: "end"}
 //   | {type: "error", message} | {type: "cancelled"}
 
 import { readLines } from "./lib.js";
 
 let controller = null;
+const encoder = new TextEncoder();
 const BATCH_MS = 50;
 
 /** Column storage for a batch of samples. */
@@ -54,7 +55,10 @@ class Batch {
         nl[k * nlWidth + width + 3] = x.far_track_lift_m;
       }
     }
-    const msg = { type: "samples", n, width, t, exact, direct, far, near, nl, text: this.text.join("\n") };
+    // The lines as received, as UTF-8 bytes (transferred: the page never decodes them,
+    // the NDJSON download is a Blob of these).
+    const bytes = encoder.encode(this.text.join("\n") + "\n");
+    const msg = { type: "samples", n, width, t, exact, direct, far, near, nl, bytes };
     this.rows = [];
     this.text = [];
     return msg;
@@ -63,7 +67,7 @@ class Batch {
 
 function post(msg) {
   if (!msg) return;
-  const transfer = ["t", "exact", "direct", "far", "near", "nl"].map((k) => msg[k]?.buffer).filter(Boolean);
+  const transfer = ["t", "exact", "direct", "far", "near", "nl", "bytes"].map((k) => msg[k]?.buffer).filter(Boolean);
   self.postMessage(msg, transfer);
 }
 

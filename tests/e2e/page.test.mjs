@@ -211,8 +211,10 @@ let firstRun;
 test("the default run streams into every plot, exact and direct in their own colours", { timeout: RUN_TIMEOUT + 30_000 }, async () => {
   facts = await apiFacts("excavator-16t-80c");
   assert.ok(facts.samples > 1, `the run event announces ${facts.samples} samples`);
+  const t0 = Date.now();
   await page.click("#run");
   const h = await waitForRun("the default run");
+  console.log(`# default run: done ${Date.now() - t0} ms after the click, longest draw ${h.timings.drawMsMax.toFixed(1)} ms over ${h.timings.draws} draws`);
   firstRun = h;
   assert.equal(h.samplesExpected, facts.samples);
   assert.equal(h.samplesReceived, facts.samples);
@@ -682,12 +684,15 @@ test("plots export as PNG and SVG; the print stylesheet gives a report", { timeo
   const svgFile = await downloaded('button[data-plot="far"][data-export="svg"]');
   assert.match(svgFile.text, /^<svg xmlns="http:\/\/www.w3.org\/2000\/svg"/);
   assert.ok((svgFile.text.match(/<path /g) ?? []).length >= 2, "lines in the SVG");
+  // A report of one run fits one A4 page.
+  await page.click("#run");
+  await waitForRun("the run to print");
   await page.emulateMedia({ media: "print" });
   assert.equal(await page.$eval(".controls", (e) => getComputedStyle(e).display), "none");
   const pdf = await page.pdf({ path: join(output, "report.pdf"), format: "A4" });
   const pages = (pdf.toString("latin1").match(/\/Type\s*\/Page[^s]/g) ?? []).length;
   console.log(`# printed report: ${pages} page(s)`);
-  assert.ok(pages >= 1);
+  assert.equal(pages, 1, "a one-page report");
   await page.emulateMedia({ media: "screen" });
 });
 
@@ -769,13 +774,17 @@ test("large runs are parsed off the main thread and decimated for drawing; Cance
     const g = window.__gaps.slice().sort((a, b) => b - a);
     return { max: g[0], p99: g[Math.floor(g.length / 100)], n: g.length };
   });
-  console.log(`# 120 001 samples: main thread's longest stall ${gaps.max.toFixed(0)} ms (99th percentile ${gaps.p99.toFixed(0)} ms over ${gaps.n} ticks), last draw ${h.timings.drawMs.toFixed(1)} ms, ${h.plots.p1.drawn} points drawn per plot`);
+  console.log(`# 120 001 samples: main thread's longest stall ${gaps.max.toFixed(0)} ms (99th percentile ${gaps.p99.toFixed(0)} ms over ${gaps.n} ticks), longest draw ${h.timings.drawMsMax.toFixed(1)} ms, longest batch ${h.timings.batchMsMax.toFixed(1)} ms, ${h.plots.p1.drawn} points drawn per plot`);
   await shot("large-run.png");
 
   // 1.8 M samples: cancel after the first 100 000.
   await setField("t-end", "900");
   await page.click("#run");
-  await page.waitForFunction(() => window.__excavator.samplesReceived > 100_000, null, { timeout: RUN_TIMEOUT });
+  await page.waitForFunction(
+    () => window.__excavator.samplesExpected === 1_800_001 && window.__excavator.samplesReceived > 100_000,
+    null,
+    { timeout: RUN_TIMEOUT },
+  );
   const t0 = Date.now();
   await page.click("#cancel");
   await page.waitForFunction(() => window.__excavator.state === "cancelled", null, { timeout: 30_000 });
@@ -784,7 +793,7 @@ test("large runs are parsed off the main thread and decimated for drawing; Cance
   await page.waitForTimeout(500);
   const n2 = (await hook()).samplesReceived;
   assert.equal(n2, n1, "no samples after Cancel");
-  assert.ok(n1 < 1_800_001, `cancelled part-way (${n1} samples)`);
+  assert.ok(n1 > 100_000 && n1 < 1_800_001, `cancelled part-way (${n1} samples)`);
   console.log(`# 1.8 M-sample run cancelled after ${n1} samples; the page said so ${cancelMs} ms after the click`);
   await setField("t-end", "10");
   await setField("interval", "0.005");
