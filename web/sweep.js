@@ -66,8 +66,8 @@ export class Sweep {
     $("sweep-from").value = String(s.from);
     $("sweep-to").value = String(s.to);
     $("sweep-steps").value = String(s.steps);
-    $("sweep-unit-from").textContent = s.field.unit;
-    $("sweep-unit-to").textContent = s.field.unit;
+    $("sweep-unit-from").textContent = `[${s.field.unit}]`;
+    $("sweep-unit-to").textContent = `[${s.field.unit}]`;
   }
 
   size() {
