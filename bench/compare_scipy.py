@@ -10,6 +10,12 @@ max |q_ref| over every output, q_ref the expm propagation.
 
     python3 bench/compare_scipy.py                    # default machine, 60 and 600 DOF
     python3 bench/compare_scipy.py --sizes 60,600,2000 --repeat 3
+    python3 bench/compare_scipy.py --sizes "" --repeat 20   # the default machine's goals only
+
+For the default machine it also prints the two goals of the whole process, measured in
+this one run: at least 100 x faster than SciPy Radau, and at most 2 x NumPy's expm
+propagation of the same system (the load average is printed with them: on a shared
+machine every figure is noisy).
 
 Fixed seed (2018): the chains are the same on every run.
 """
@@ -208,8 +214,10 @@ def main():
     rng = np.random.default_rng(2018)
     problems = [default_machine(args.bin)]
     problems += [chain(int(s), rng) for s in args.sizes.split(",") if s]
+    load = " ".join(f"{v:.2f}" for v in os.getloadavg())
     print(f"SciPy {scipy.__version__}, NumPy {np.__version__}; rtol {args.rtol:g}, "
-          f"atol {args.atol:g}; best of {args.repeat}; errors vs expm propagation\n")
+          f"atol {args.atol:g}; best of {args.repeat}; errors vs expm propagation; "
+          f"load average {load} on {os.cpu_count()} CPUs\n")
     print(f"{'problem':<24} {'method':<22} {'time [ms]':>11} {'ratio':>9} {'max rel err':>12}")
     for p in problems:
         n = len(p["names"])
@@ -222,8 +230,10 @@ def main():
         rows.append(("scipy expm", t_expm, 0.0))
         t_bdf, y_bdf = run_ivp(p, times, "BDF", args.rtol, args.atol, args.repeat)
         rows.append(("scipy solve_ivp BDF", t_bdf, rel_err(y_bdf[:, :n], ref[:, :n])))
+        t_rad = None
         if n <= args.skip_radau_above:
-            t_rad, y_rad = run_ivp(p, times, "Radau", args.rtol, args.atol, 1)
+            t_rad, y_rad = run_ivp(p, times, "Radau", args.rtol, args.atol,
+                                   min(args.repeat, 3) if n <= SPARSE_ABOVE else 1)
             rows.append(("scipy solve_ivp Radau", t_rad, rel_err(y_rad[:, :n], ref[:, :n])))
         for name, t, err in rows:
             ts = f"{t * 1e3:11.2f}" if t is not None else " " * 11
@@ -236,7 +246,16 @@ def main():
             t_eig = run_eig(p, min(args.repeat, 2 if n < 1000 else 1))
             print(f"{'':<24} numpy eig of the {2 * n}-state matrix (our complex_modes stage): "
                   f"{t_eig * 1e3:.1f} ms against our {timings['complex_modes_s'] * 1e3:.1f} ms")
-        print(f"{'':<24} ratio = SciPy time / excavator-dyn process time\n")
+        print(f"{'':<24} ratio = SciPy time / excavator-dyn process time")
+        if p["request"] is not None and t_rad is not None:
+            radau = t_rad / t_ours
+            vs_expm = t_ours / t_expm
+            load = " ".join(f"{v:.2f}" for v in os.getloadavg())
+            print(f"{'':<24} goals, whole process: {radau:.0f}x SciPy Radau (goal >= 100x: "
+                  f"{'met' if radau >= 100 else 'NOT met'}), {vs_expm:.2f}x NumPy expm "
+                  f"propagation (goal <= 2x: {'met' if vs_expm <= 2 else 'NOT met'}); "
+                  f"load average {load}")
+        print()
     return 0
 
 

@@ -1,8 +1,13 @@
 //! Cost estimates of a request, known from its parsed form before anything is assembled:
-//! what the transport reserves of its preparation memory budget, and what a sweep's cases
-//! add up to against `max_sweep_cost`.
+//! what the transport reserves of its preparation memory budget, what a sweep's cases
+//! add up to against `max_sweep_cost`, and what one run will need ([`estimate`]), which
+//! [`admit`] holds against `max_run_memory_bytes` and `max_wall_time_s` before any work.
 
-use crate::model::{Model, RunRequest};
+use crate::error::{InputError, Violation};
+use crate::model::matrices::Matrix;
+use crate::model::{DirectMethod, Limits, Model, RunRequest};
+use schemars::JsonSchema;
+use serde::Serialize;
 
 /// Degrees of freedom the model will have once assembled.
 pub fn dofs(request: &RunRequest) -> usize {
@@ -30,4 +35,142 @@ pub fn assembly_bytes(n: usize) -> usize {
 pub fn run_cost(n: usize, samples: usize) -> f64 {
     let n = n as f64;
     n * n * n + samples as f64 * n * n
+}
+
+/// Peak memory of a dense run per n² [bytes]: the 2n × 2n real state matrix and its
+/// complex eigenvectors, their LU factors for the exact solution, M, F, K and the copy the
+/// analysis works on. Measured: peak RSS 137 MB at 600 DOF, 387 MB at 1000 DOF (380 n²),
+/// plus the copy (24 n²).
+const DENSE_BYTES_PER_N2: f64 = 404.0;
+/// What every run holds beside its matrices: the process, its buffers, the nonlinear
+/// model's state [bytes].
+const BASE_BYTES: f64 = (16 << 20) as f64;
+/// Seconds of the dense analysis per n³ (normal modes, complex modes, the exact
+/// solution's set-up) on one core of the project's 2-core machine: 2000 DOF take 26 s.
+const DENSE_SECONDS_PER_N3: f64 = 4e-9;
+/// Seconds per sample per n² (the exact solution's 2n × 2n complex product, the
+/// classical modal one, the direct method's steps, output) and per sample on their own.
+const SAMPLE_SECONDS_PER_N2: f64 = 6e-9;
+const SAMPLE_SECONDS: f64 = 2e-6;
+/// The nonlinear model's two integrations, per sample (README: 40.7 ms for 2001).
+const NONLINEAR_SAMPLE_SECONDS: f64 = 2e-5;
+
+/// What one run is expected to need, from the parsed request alone (returned with a
+/// refusal, so that a client sees how far over the limit it is).
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct Estimate {
+    /// How the run would be computed: `dense` (every mode, by dense eigen-decomposition
+    /// of the 2n state matrix; memory O(n²), time O(n³)).
+    pub path: String,
+    /// Degrees of freedom.
+    pub dofs: usize,
+    /// Non-zeros of M, F and K as sent (a dense matrix counts n²).
+    pub nonzeros: usize,
+    /// Output samples.
+    pub samples: usize,
+    /// Peak memory of the run [bytes].
+    pub memory_bytes: u64,
+    /// Computing time on one core [s]: `analysis_s` + `sampling_s`.
+    pub seconds: f64,
+    /// The modes and the exact solution's set-up [s].
+    pub analysis_s: f64,
+    /// The sample loop: every solution at every sample, indicators, output [s].
+    pub sampling_s: f64,
+    /// The limits it is held against.
+    pub max_run_memory_bytes: u64,
+    pub max_wall_time_s: f64,
+}
+
+fn nonzeros(m: &Matrix, n: usize) -> usize {
+    match m {
+        Matrix::Dense(_) => n.saturating_mul(n),
+        Matrix::Triplets(t) => t.values.len(),
+    }
+}
+
+/// The estimate of one run of `request` (a linear run; the nonlinear model adds its
+/// per-sample cost).
+pub fn estimate(request: &RunRequest, limits: &Limits) -> Estimate {
+    let n = dofs(request);
+    let nnz = match &request.model {
+        Model::Excavator(_) => 3 * n * n,
+        Model::Matrices(m) => [&m.m, &m.f, &m.k]
+            .iter()
+            .map(|x| nonzeros(x, n))
+            .fold(0usize, usize::saturating_add),
+    };
+    let samples = request.sampling.count();
+    let nf = n as f64;
+    let mut per_sample = SAMPLE_SECONDS + SAMPLE_SECONDS_PER_N2 * nf * nf;
+    if request.direct.method == DirectMethod::None {
+        per_sample *= 0.5;
+    }
+    if request.nonlinear.is_some() {
+        per_sample += NONLINEAR_SAMPLE_SECONDS;
+    }
+    let analysis_s = DENSE_SECONDS_PER_N3 * nf * nf * nf;
+    let sampling_s = samples as f64 * per_sample;
+    let memory = BASE_BYTES + DENSE_BYTES_PER_N2 * nf * nf;
+    Estimate {
+        path: "dense".into(),
+        dofs: n,
+        nonzeros: nnz,
+        samples,
+        memory_bytes: memory.min(u64::MAX as f64) as u64,
+        seconds: analysis_s + sampling_s,
+        analysis_s,
+        sampling_s,
+        max_run_memory_bytes: limits.max_run_memory_bytes,
+        max_wall_time_s: limits.max_wall_time_s,
+    }
+}
+
+/// The dense analysis's share of [`Estimate::seconds`] for `n` DOFs: what a stage that
+/// cannot report its own progress measures its fraction against.
+pub fn dense_analysis_seconds(n: usize) -> f64 {
+    DENSE_SECONDS_PER_N3 * (n as f64).powi(3)
+}
+
+/// Refuse, before any work, a run whose estimate exceeds the memory limit or the
+/// wall-time limit (422, with the estimate).
+pub fn admit(request: &RunRequest, limits: &Limits) -> Result<Estimate, InputError> {
+    let e = estimate(request, limits);
+    let mut violations = Vec::new();
+    let mib = |b: u64| b as f64 / f64::from(1 << 20);
+    if e.memory_bytes > limits.max_run_memory_bytes {
+        violations.push(Violation::new(
+            "/model",
+            format!(
+                "a {} run of {} DOFs needs about {:.0} MiB, more than the limit \
+                 max_run_memory_bytes = {} bytes ({:.0} MiB)",
+                e.path,
+                e.dofs,
+                mib(e.memory_bytes),
+                limits.max_run_memory_bytes,
+                mib(limits.max_run_memory_bytes)
+            ),
+        ));
+    }
+    if e.seconds > limits.max_wall_time_s {
+        violations.push(Violation::new(
+            if e.sampling_s > e.analysis_s {
+                "/sampling"
+            } else {
+                "/model"
+            },
+            format!(
+                "a {} run of {} DOFs and {} samples takes about {:.3e} s, more than the \
+                 limit max_wall_time_s = {} s",
+                e.path, e.dofs, e.samples, e.seconds, limits.max_wall_time_s
+            ),
+        ));
+    }
+    if violations.is_empty() {
+        Ok(e)
+    } else {
+        Err(InputError::Cost {
+            violations,
+            estimate: Box::new(e),
+        })
+    }
 }

@@ -146,20 +146,38 @@ fn prepare(file: &str) -> Result<pipeline::Prepared, ExitCode> {
     })
 }
 
-/// Write values as NDJSON to stdout, flushing each line; a closed pipe stops the run.
-fn ndjson_writer<T: serde::Serialize>() -> impl FnMut(&T) -> ControlFlow<()> {
+/// How long a line that `batched` says may wait stays in the buffer at most, while the run
+/// goes on producing: one write per [`FLUSH_AGE`] or per 64 KiB instead of one per sample
+/// (2001 writes of the default run were a third of its whole process's system time).
+const FLUSH_AGE: std::time::Duration = std::time::Duration::from_millis(20);
+
+/// Write values as NDJSON to stdout; a closed pipe stops the run. Every line is flushed
+/// as it is written, except those `batched` says may wait (samples), which go out with
+/// the next line that may not (headers, progress, summary, error), when the buffer is
+/// full, or when [`FLUSH_AGE`] has passed since the last write.
+fn ndjson_writer<T: serde::Serialize>(
+    batched: fn(&T) -> bool,
+) -> impl FnMut(&T) -> ControlFlow<()> {
     let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut out = std::io::BufWriter::with_capacity(64 << 10, stdout.lock());
+    let mut flushed = std::time::Instant::now();
     move |ev: &T| {
-        let ok = serde_json::to_writer(&mut out, ev).is_ok()
-            && out.write_all(b"\n").is_ok()
-            && out.flush().is_ok();
+        let mut ok = serde_json::to_writer(&mut out, ev).is_ok() && out.write_all(b"\n").is_ok();
+        if ok && (!batched(ev) || flushed.elapsed() >= FLUSH_AGE) {
+            ok = out.flush().is_ok();
+            flushed = std::time::Instant::now();
+        }
         if ok {
             ControlFlow::Continue(())
         } else {
             ControlFlow::Break(())
         }
     }
+}
+
+/// Never batched: every line is flushed as it is written.
+fn each_line<T>(_: &T) -> bool {
+    false
 }
 
 /// A progress bar for the cases of a sweep on stderr (cases done, elapsed, ETA), drawn only
@@ -179,9 +197,45 @@ fn sweep_progress(cases: usize) -> indicatif::ProgressBar {
     bar
 }
 
-fn stdout_sink() -> impl FnMut(Event) -> ControlFlow<()> {
-    let mut write = ndjson_writer::<Event>();
-    move |ev: Event| write(&ev)
+/// A progress bar for a run's long stages on stderr (the stage, how far, elapsed), fed by
+/// the `progress` events; drawn only when stderr is a terminal, and only once a stage has
+/// run for half a second (a run that takes less has no `progress` event).
+fn run_progress() -> indicatif::ProgressBar {
+    use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::with_draw_target(Some(1000), ProgressDrawTarget::stderr());
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg:>8} [{bar:30}] {percent:>3}%, {elapsed} elapsed")
+    {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
+
+/// The run's events as NDJSON on stdout (samples batched, see [`ndjson_writer`]), its
+/// `progress` events also on `bar`.
+fn stdout_sink(bar: &indicatif::ProgressBar) -> impl FnMut(Event) -> ControlFlow<()> + '_ {
+    let mut write = ndjson_writer::<Event>(|e| matches!(e, Event::Sample(_)));
+    move |ev: Event| {
+        if let Event::Progress(p) = &ev {
+            if bar.message() != p.stage {
+                bar.set_message(p.stage.clone());
+                bar.reset_elapsed();
+            }
+            bar.set_position((p.fraction * 1000.0).round() as u64);
+        }
+        write(&ev)
+    }
+}
+
+/// Prepare a run for the command line: one system per process, so a small one keeps
+/// faer from starting its thread pool ([`crate::linalg::threads_for`]).
+fn prepare_run(file: &str) -> Result<pipeline::Prepared, ExitCode> {
+    let p = prepare(file)?;
+    crate::linalg::threads_for(p.assembled.system.dofs());
+    Ok(p)
 }
 
 /// Build a measurement from the CLI's pieces; refusals print the problem document.
@@ -257,15 +311,24 @@ pub fn main_with(cli: Cli) -> ExitCode {
                 ExitCode::from(1)
             }
         },
-        Command::Run { file } => match prepare(&file) {
+        Command::Run { file } => match prepare_run(&file) {
             Ok(p) => {
                 let control = Control::new(p.limits.max_wall_time_s);
-                exit_for(p.run(&control, &mut stdout_sink()))
+                let bar = run_progress();
+                let outcome = p.run(&control, &mut stdout_sink(&bar));
+                bar.finish_and_clear();
+                exit_for(outcome)
             }
             Err(code) => code,
         },
-        Command::Modes { file } => match prepare(&file) {
-            Ok(p) => exit_for(p.modes(&mut stdout_sink())),
+        Command::Modes { file } => match prepare_run(&file) {
+            Ok(p) => {
+                let control = Control::new(p.limits.max_wall_time_s);
+                let bar = run_progress();
+                let outcome = p.modes(&control, &mut stdout_sink(&bar));
+                bar.finish_and_clear();
+                exit_for(outcome)
+            }
             Err(code) => code,
         },
         Command::Validate { file } => match prepare(&file) {
@@ -297,7 +360,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
             let control = Control::unlimited();
             let mut failed = false;
             let mut verdict_failed = false;
-            let mut write = ndjson_writer();
+            let mut write = ndjson_writer(each_line);
             let progress = sweep_progress(sweep.case_count());
             let mut sink = |ev: crate::sweep::SweepEvent| {
                 match &ev {
@@ -337,7 +400,8 @@ pub fn main_with(cli: Cli) -> ExitCode {
             simulate,
         ) {
             Ok(m) => {
-                let mut write = ndjson_writer();
+                let mut write =
+                    ndjson_writer(|e| matches!(e, crate::measure::MeasureEvent::Sample(_)));
                 exit_for(m.run(&mut |ev| write(&ev)))
             }
             Err(code) => code,
@@ -352,7 +416,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
             };
             match crate::critical::prepare(&bytes, &Limits::default()) {
                 Ok(study) => {
-                    let mut write = ndjson_writer();
+                    let mut write = ndjson_writer(each_line);
                     exit_for(study.run(&Control::unlimited(), &mut |ev| write(&ev)))
                 }
                 Err(e) => {

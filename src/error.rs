@@ -41,6 +41,13 @@ pub enum InputError {
     /// A published limit is exceeded (samples, DOFs, duration …): 422, naming the limit.
     #[error("a limit is exceeded")]
     Limit(Vec<Violation>),
+    /// The run's estimated memory or time exceeds its limit (`crate::budget::admit`):
+    /// 422, with the estimate.
+    #[error("the run's estimated cost exceeds a limit")]
+    Cost {
+        violations: Vec<Violation>,
+        estimate: Box<crate::budget::Estimate>,
+    },
 }
 
 impl InputError {
@@ -56,6 +63,7 @@ impl InputError {
                 format!("line {line}, column {column}: {message}"),
             )],
             InputError::Schema(v) | InputError::Invalid(v) | InputError::Limit(v) => v.clone(),
+            InputError::Cost { violations, .. } => violations.clone(),
         }
     }
 }

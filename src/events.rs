@@ -1,6 +1,7 @@
 //! The one ordered event stream of a run, the same for the CLI, HTTP and tests:
 //! `run`, `system`, `modes`, `static`, `sample` × N, `summary` (or `error` where a run
-//! fails part-way). Each event is one JSON object with an `event` tag.
+//! fails part-way), with `progress` events between them while a stage runs longer than
+//! [`PROGRESS_INTERVAL_S`]. Each event is one JSON object with an `event` tag.
 
 use crate::analysis::{ComplexMode, NormalMode};
 use crate::assembly::{
@@ -25,6 +26,7 @@ pub enum Event {
     Sample(SampleEvent),
     Summary(Box<SummaryEvent>),
     Error(ErrorEvent),
+    Progress(ProgressEvent),
 }
 
 impl Event {
@@ -38,6 +40,7 @@ impl Event {
             Event::Sample(_) => "sample",
             Event::Summary(_) => "summary",
             Event::Error(_) => "error",
+            Event::Progress(_) => "progress",
         }
     }
 }
@@ -428,6 +431,25 @@ pub struct Timings {
     pub output_s: f64,
     /// The nonlinear model's two integrations and its indicators (0 without it).
     pub nonlinear_s: f64,
+}
+
+/// Progress events come at most this often [s], and only from a stage that has run this
+/// long: a run that takes less has none.
+pub const PROGRESS_INTERVAL_S: f64 = 0.5;
+
+/// How far a long stage has come (at most every [`PROGRESS_INTERVAL_S`]); it tells nothing
+/// about the results, and a client may ignore it.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct ProgressEvent {
+    /// `modes` (the eigen-analysis and the exact solution's set-up) or `solution` (the
+    /// sample loop: exact, direct and nonlinear solutions, indicators, output).
+    pub stage: String,
+    /// Part of the stage done, in [0, 1]: samples written of all (`solution`), iterations
+    /// of an iterative eigen-solver, or, where the work cannot report its own progress (a
+    /// dense eigen-decomposition), the elapsed time over the stage's estimate, held below 1.
+    pub fraction: f64,
+    /// Seconds since the stage began.
+    pub elapsed_s: f64,
 }
 
 /// A failure after the stream started (the request itself was valid).

@@ -174,3 +174,16 @@ mod tests {
         );
     }
 }
+
+/// Systems of fewer DOFs than this gain nothing from faer's thread pool.
+pub const PARALLEL_FROM_DOFS: usize = 64;
+
+/// For a process that analyses one system of `n` DOFs (the command line): below
+/// [`PARALLEL_FROM_DOFS`] faer runs sequentially, so that the process does not start a
+/// thread pool (one thread per CPU, and their wake-ups) for microseconds of work. A server,
+/// which keeps its pool, leaves the global setting alone.
+pub fn threads_for(n: usize) {
+    if n < PARALLEL_FROM_DOFS {
+        faer::set_global_parallelism(faer::Par::Seq);
+    }
+}

@@ -16,9 +16,11 @@ use crate::solutions::exact::ExactSolution;
 use crate::solutions::nonlinear::{self as nl_solver, Advance, Tolerances};
 use crate::solutions::{direct, SolveError};
 use sha2::{Digest, Sha256};
+use std::cell::{Cell, RefCell};
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU8, Ordering};
+use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 /// Eigenvector condition number above which the exact solution uses the matrix exponential.
@@ -53,7 +55,8 @@ pub enum Outcome {
     Cancelled,
 }
 
-/// Cancellation and the wall-time limit, checked between samples.
+/// Cancellation (the client went away, the server is shutting down) and the wall-time
+/// limit, checked between samples and inside every long stage.
 #[derive(Debug, Clone)]
 pub struct Control {
     pub cancel: Arc<AtomicBool>,
@@ -74,6 +77,148 @@ impl Control {
             deadline: None,
         }
     }
+
+    /// Whether the run is to stop now, and why.
+    fn halt(&self) -> Option<Halt> {
+        if self.cancel.load(Ordering::Relaxed) {
+            Some(Halt::Cancelled)
+        } else if self.deadline.is_some_and(|d| Instant::now() > d) {
+            Some(Halt::WallTime)
+        } else {
+            None
+        }
+    }
+}
+
+/// Why a run stopped before its end, other than by a failure of the numerics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Halt {
+    /// The client went away or the server is shutting down: nothing more is written.
+    Cancelled,
+    /// The wall-time limit passed: the stream ends with an `error` event.
+    WallTime,
+}
+
+/// How a stage ended early.
+enum Ended {
+    Failed(ErrorEvent),
+    Halted(Halt),
+}
+
+/// One stage's `progress` events (at most every [`PROGRESS_INTERVAL_S`], none in its first
+/// interval) and control checks: [`Stage::tick`] is what a long loop calls between
+/// iterations.
+struct Stage<'s, 'a> {
+    control: &'s Control,
+    sink: RefCell<&'s mut Sink<'a>>,
+    name: &'static str,
+    started: Instant,
+    last: Cell<Instant>,
+    halted: Cell<Option<Halt>>,
+}
+
+impl<'s, 'a> Stage<'s, 'a> {
+    fn new(name: &'static str, control: &'s Control, sink: &'s mut Sink<'a>) -> Self {
+        let now = Instant::now();
+        Stage {
+            control,
+            sink: RefCell::new(sink),
+            name,
+            started: now,
+            last: Cell::new(now),
+            halted: Cell::new(None),
+        }
+    }
+
+    /// With the part of the stage done: `true` to go on, `false` once the run is to stop
+    /// (and from then on), the reason in [`Stage::halted`].
+    fn tick(&self, fraction: f64) -> bool {
+        if self.halted.get().is_some() {
+            return false;
+        }
+        if let Some(h) = self.control.halt() {
+            self.halted.set(Some(h));
+            return false;
+        }
+        let now = Instant::now();
+        if (now - self.last.get()).as_secs_f64() >= PROGRESS_INTERVAL_S {
+            self.last.set(now);
+            let ev = Event::Progress(ProgressEvent {
+                stage: self.name.to_string(),
+                fraction: if fraction.is_finite() {
+                    fraction.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                },
+                elapsed_s: (now - self.started).as_secs_f64(),
+            });
+            let sent = (self.sink.borrow_mut())(ev);
+            if sent.is_break() {
+                self.halted.set(Some(Halt::Cancelled));
+                return false;
+            }
+        }
+        true
+    }
+
+    fn halted(&self) -> Halt {
+        self.halted.get().unwrap_or(Halt::Cancelled)
+    }
+}
+
+/// Systems of more DOFs than this are analysed on a thread of their own, which the run
+/// abandons when its control says stop: faer's dense eigen-decompositions cannot be
+/// interrupted, so the run does not wait for one it no longer needs (its run permit is
+/// freed at once; the thread finishes, bounded by the admitted cost, and its result is
+/// dropped). Smaller systems take milliseconds and are analysed in line.
+pub const DETACHED_ANALYSIS_ABOVE_DOFS: usize = 64;
+
+/// How often a run waiting for its detached analysis checks its control.
+const ANALYSIS_POLL: Duration = Duration::from_millis(50);
+
+/// Detached analyses still computing for runs that have ended.
+static ABANDONED: AtomicI64 = AtomicI64::new(0);
+
+/// Dense analyses still computing whose run has ended (client gone, wall time, shutdown):
+/// each holds a core until it finishes. The service counts them against its concurrency.
+pub fn abandoned_analyses() -> usize {
+    usize::try_from(ABANDONED.load(Ordering::Acquire)).unwrap_or(0)
+}
+
+const JOB_RUNNING: u8 = 0;
+const JOB_DONE: u8 = 1;
+const JOB_ABANDONED: u8 = 2;
+
+/// The analysis and the seconds of its three parts.
+type Analysed = (Analysis, [f64; 3]);
+
+/// Normal modes, complex modes and the exact solution's set-up, timed.
+fn analysis_job(sys: &crate::system::LinearSystem, y0: &[f64]) -> Result<Analysed, ErrorEvent> {
+    let analysis_error = |e: String| ErrorEvent {
+        kind: "analysis".into(),
+        detail: e,
+        t: None,
+    };
+    let clock = Instant::now();
+    let normal = analysis::normal_modes(sys).map_err(|e| analysis_error(e.to_string()))?;
+    let normal_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
+    let complex = analysis::complex_modes(sys).map_err(|e| analysis_error(e.to_string()))?;
+    let complex_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
+    let exact = ExactSolution::new(sys, &complex, y0, MAX_EIGENVECTOR_CONDITION)
+        .map_err(|e| solve_error_event(&e))?;
+    let exact_s = clock.elapsed().as_secs_f64();
+    Ok(((normal, complex, exact), [normal_s, complex_s, exact_s]))
+}
+
+/// The `error` event of a run stopped by its wall-time limit.
+fn wall_time_event(limit_s: f64, t: Option<f64>) -> ErrorEvent {
+    ErrorEvent {
+        kind: "wall-time".into(),
+        detail: format!("the run exceeded the limit max_wall_time_s = {limit_s} s"),
+        t,
+    }
 }
 
 /// Parse, validate and assemble. Every refusal is an [`InputError`] with pointers.
@@ -85,6 +230,8 @@ pub fn prepare_bytes(bytes: &[u8], limits: &Limits) -> Result<Prepared, InputErr
 pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputError> {
     let started = Instant::now();
     request.check_settings(limits)?;
+    // Refused by its estimated memory and time before anything of its size is built.
+    crate::budget::admit(&request, limits)?;
     let assembled = assembly::assemble(&request.model, limits).map_err(InputError::Invalid)?;
     let n = assembled.system.dofs();
     if n > limits.max_dofs {
@@ -284,30 +431,90 @@ impl Prepared {
         }
     }
 
-    /// The analysis stages shared by `run` and `modes`, timed into `timings`.
-    fn analyse(&self, timings: &mut Timings) -> Result<Analysis, ErrorEvent> {
+    /// The analysis stages shared by `run` and `modes`, timed into `timings`; on a thread
+    /// of its own above [`DETACHED_ANALYSIS_ABOVE_DOFS`], abandoned when the run is to stop.
+    fn analyse(&self, timings: &mut Timings, stage: &Stage<'_, '_>) -> Result<Analysis, Ended> {
         let sys = &self.assembled.system;
-        let analysis_error = |e: String| ErrorEvent {
-            kind: "analysis".into(),
-            detail: e,
-            t: None,
+        let n = sys.dofs();
+        let (analysis, [normal_s, complex_s, exact_s]) = if n <= DETACHED_ANALYSIS_ABOVE_DOFS {
+            analysis_job(sys, &self.y0).map_err(Ended::Failed)?
+        } else {
+            self.analyse_detached(stage)?
         };
-        let clock = Instant::now();
-        let normal = analysis::normal_modes(sys).map_err(|e| analysis_error(e.to_string()))?;
-        timings.normal_modes_s = clock.elapsed().as_secs_f64();
-        let clock = Instant::now();
-        let complex = analysis::complex_modes(sys).map_err(|e| analysis_error(e.to_string()))?;
-        timings.complex_modes_s = clock.elapsed().as_secs_f64();
-        let clock = Instant::now();
-        let exact = ExactSolution::new(sys, &complex, &self.y0, MAX_EIGENVECTOR_CONDITION)
-            .map_err(|e| solve_error_event(&e))?;
-        timings.exact_setup_s = clock.elapsed().as_secs_f64();
-        Ok((normal, complex, exact))
+        timings.normal_modes_s = normal_s;
+        timings.complex_modes_s = complex_s;
+        timings.exact_setup_s = exact_s;
+        if !stage.tick(1.0) {
+            return Err(Ended::Halted(stage.halted()));
+        }
+        Ok(analysis)
+    }
+
+    /// [`analysis_job`] on its own thread, the control checked every [`ANALYSIS_POLL`];
+    /// `progress` carries the elapsed time over the estimate (the decomposition cannot
+    /// report its own).
+    fn analyse_detached(&self, stage: &Stage<'_, '_>) -> Result<Analysed, Ended> {
+        let sys = self.assembled.system.clone();
+        let y0 = self.y0.clone();
+        let expected_s = crate::budget::dense_analysis_seconds(sys.dofs()).max(0.1);
+        let (tx, rx) = mpsc::sync_channel(1);
+        let state = Arc::new(AtomicU8::new(JOB_RUNNING));
+        let job_state = Arc::clone(&state);
+        let spawned = std::thread::Builder::new()
+            .name("analysis".into())
+            .spawn(move || {
+                let result = catch_unwind(AssertUnwindSafe(|| analysis_job(&sys, &y0)));
+                drop(sys);
+                // Sent, or dropped here when the run has gone.
+                let _ = tx.send(result);
+                if job_state.swap(JOB_DONE, Ordering::AcqRel) == JOB_ABANDONED {
+                    ABANDONED.fetch_sub(1, Ordering::AcqRel);
+                }
+            });
+        if spawned.is_err() {
+            // No thread to be had: in line, not abandonable.
+            return analysis_job(&self.assembled.system, &self.y0).map_err(Ended::Failed);
+        }
+        loop {
+            match rx.recv_timeout(ANALYSIS_POLL) {
+                Ok(Ok(result)) => return result.map_err(Ended::Failed),
+                Ok(Err(panic)) => resume_unwind(panic),
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    let x = stage.started.elapsed().as_secs_f64() / expected_s;
+                    // Linear in the elapsed time up to 0.9 of the estimate, then towards 1
+                    // without reaching it (a loaded machine takes longer than estimated).
+                    let fraction = if x < 0.9 {
+                        x
+                    } else {
+                        1.0 - 0.1 * (-(x - 0.9) / 0.1).exp()
+                    };
+                    if !stage.tick(fraction.min(0.999)) {
+                        ABANDONED.fetch_add(1, Ordering::AcqRel);
+                        if state.swap(JOB_ABANDONED, Ordering::AcqRel) != JOB_RUNNING {
+                            ABANDONED.fetch_sub(1, Ordering::AcqRel);
+                        }
+                        return Err(Ended::Halted(stage.halted()));
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(Ended::Failed(ErrorEvent {
+                        kind: "analysis".into(),
+                        detail: "the analysis ended without a result".into(),
+                        t: None,
+                    }))
+                }
+            }
+        }
     }
 
     /// The header events `run`, `system`, `modes`, `static`, and the analysis behind them;
     /// `Err` carries the outcome when the stream ended there.
-    fn header(&self, sink: &mut Sink<'_>, timings: &mut Timings) -> Result<Analysis, Outcome> {
+    fn header(
+        &self,
+        control: &Control,
+        sink: &mut Sink<'_>,
+        timings: &mut Timings,
+    ) -> Result<Analysis, Outcome> {
         // Building and writing out a header event counts as output (at 2000 DOF the
         // `modes` event alone is a few megabytes of JSON).
         fn send(
@@ -326,7 +533,21 @@ impl Prepared {
         }
         send(sink, timings, || Event::Run(self.run_event()))?;
         send(sink, timings, || Event::System(self.system_event()))?;
-        let (normal, complex, exact) = self.analyse(timings).map_err(|e| fail(sink, e))?;
+        let analysed = {
+            let stage = Stage::new("modes", control, sink);
+            self.analyse(timings, &stage)
+        };
+        let (normal, complex, exact) = match analysed {
+            Ok(a) => a,
+            Err(Ended::Failed(e)) => return Err(fail(sink, e)),
+            Err(Ended::Halted(Halt::Cancelled)) => return Err(Outcome::Cancelled),
+            Err(Ended::Halted(Halt::WallTime)) => {
+                return Err(fail(
+                    sink,
+                    wall_time_event(self.limits.max_wall_time_s, None),
+                ))
+            }
+        };
         send(sink, timings, || {
             Event::Modes(self.modes_event(&normal, &complex, &exact))
         })?;
@@ -335,8 +556,8 @@ impl Prepared {
     }
 
     /// `run`, `system`, `modes`, `static`: no time integration.
-    pub fn modes(&self, sink: &mut Sink<'_>) -> Outcome {
-        match self.header(sink, &mut Timings::default()) {
+    pub fn modes(&self, control: &Control, sink: &mut Sink<'_>) -> Outcome {
+        match self.header(control, sink, &mut Timings::default()) {
             Ok(_) => Outcome::Completed { verdict: None },
             Err(outcome) => outcome,
         }
@@ -349,7 +570,7 @@ impl Prepared {
             assembly_s: self.assembly_s,
             ..Timings::default()
         };
-        let analysis = match self.header(sink, &mut timings) {
+        let analysis = match self.header(control, sink, &mut timings) {
             Ok(v) => v,
             Err(outcome) => return outcome,
         };
@@ -448,24 +669,34 @@ impl Prepared {
         let mut cancelled = false;
         let mut sample_timings = Timings::default();
         let loop_clock = Instant::now();
+        let mut last_progress = loop_clock;
+        let samples = self.samples();
 
-        let mut on_sample = |_k: usize, t: f64, direct_y: Option<&[f64]>| -> ControlFlow<()> {
-            if control.cancel.load(Ordering::Relaxed) {
-                cancelled = true;
-                return ControlFlow::Break(());
-            }
-            if control.deadline.is_some_and(|d| Instant::now() > d) {
-                stop = Some(ErrorEvent {
-                    kind: "wall-time".into(),
-                    detail: format!(
-                        "the run exceeded the limit max_wall_time_s = {} s",
-                        self.limits.max_wall_time_s
-                    ),
-                    t: Some(t),
-                });
-                return ControlFlow::Break(());
+        let mut on_sample = |k: usize, t: f64, direct_y: Option<&[f64]>| -> ControlFlow<()> {
+            match control.halt() {
+                None => {}
+                Some(Halt::Cancelled) => {
+                    cancelled = true;
+                    return ControlFlow::Break(());
+                }
+                Some(Halt::WallTime) => {
+                    stop = Some(wall_time_event(self.limits.max_wall_time_s, Some(t)));
+                    return ControlFlow::Break(());
+                }
             }
             let clock = Instant::now();
+            if (clock - last_progress).as_secs_f64() >= PROGRESS_INTERVAL_S {
+                last_progress = clock;
+                let ev = Event::Progress(ProgressEvent {
+                    stage: "solution".into(),
+                    fraction: k as f64 / samples as f64,
+                    elapsed_s: (clock - loop_clock).as_secs_f64(),
+                });
+                if sink(ev).is_break() {
+                    cancelled = true;
+                    return ControlFlow::Break(());
+                }
+            }
             exact.state_at(t, &mut state);
             let after_exact = Instant::now();
             sample_timings.exact_sampling_s += (after_exact - clock).as_secs_f64();

@@ -23,6 +23,9 @@ pub struct Problem {
     pub line: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub column: Option<usize>,
+    /// What the refused run was estimated to need, with the limits (problem type `cost`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimate: Option<crate::budget::Estimate>,
 }
 
 impl Problem {
@@ -35,6 +38,7 @@ impl Problem {
             errors: Vec::new(),
             line: None,
             column: None,
+            estimate: None,
         }
     }
 
@@ -92,6 +96,20 @@ impl From<&InputError> for Problem {
             InputError::Limit(v) => {
                 Problem::new(422, "limit", "A published limit is exceeded", summary(v))
                     .with_errors(v.clone())
+            }
+            InputError::Cost {
+                violations,
+                estimate,
+            } => {
+                let mut p = Problem::new(
+                    422,
+                    "cost",
+                    "The run would cost more than a published limit allows",
+                    summary(violations),
+                )
+                .with_errors(violations.clone());
+                p.estimate = Some((**estimate).clone());
+                p
             }
         }
     }

@@ -231,6 +231,9 @@ pub struct Limits {
     /// Largest total cost of a sweep: Σ over its cases of n³ + samples·n² (n the case's
     /// degrees of freedom: the work of its eigensolution and of its sampling).
     pub max_sweep_cost: f64,
+    /// Largest estimated peak memory of one run [bytes]: a run estimated above it is
+    /// refused before any work (422, problem type `cost`, with the estimate).
+    pub max_run_memory_bytes: u64,
 }
 
 impl Default for Limits {
@@ -245,6 +248,7 @@ impl Default for Limits {
             max_wall_time_s: 120.0,
             max_sweep_cases: 1_000,
             max_sweep_cost: 5e10,
+            max_run_memory_bytes: 2 << 30,
         }
     }
 }

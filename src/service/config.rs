@@ -111,6 +111,10 @@ pub struct ServeArgs {
     /// Largest total cost of a sweep: Σ over its cases of n³ + samples·n², n the DOFs.
     #[arg(long, env = "EXCAVATOR_DYN_MAX_SWEEP_COST", default_value_t = Limits::default().max_sweep_cost)]
     pub max_sweep_cost: f64,
+    /// Largest estimated peak memory of one run [bytes]; a run estimated above it (or
+    /// above max_wall_time_s) gets 422 with the estimate before any work.
+    #[arg(long, env = "EXCAVATOR_DYN_MAX_RUN_MEMORY_BYTES", default_value_t = Limits::default().max_run_memory_bytes)]
+    pub max_run_memory_bytes: u64,
 }
 
 /// Default of `preparation_budget_bytes`: 192 MiB, half the deployment's memory limit.
@@ -257,6 +261,9 @@ impl TryFrom<ServeArgs> for Config {
         if a.preparation_budget_bytes < 1 << 20 {
             return Err("--preparation-budget-bytes must be at least 1 MiB".into());
         }
+        if a.max_run_memory_bytes < 1 << 20 {
+            return Err("--max-run-memory-bytes must be at least 1 MiB".into());
+        }
         if !(a.max_sweep_cost.is_finite() && a.max_sweep_cost > 0.0) {
             return Err(format!(
                 "--max-sweep-cost must be a positive number, got {}",
@@ -271,6 +278,7 @@ impl TryFrom<ServeArgs> for Config {
             max_wall_time_s: seconds("max-wall-time-s", a.max_wall_time_s)?,
             max_t_end_s: seconds("max-t-end-s", a.max_t_end_s)?,
             max_sweep_cost: a.max_sweep_cost,
+            max_run_memory_bytes: a.max_run_memory_bytes,
             ..Limits::default()
         };
         let keep = |v: Vec<String>| -> Vec<String> {

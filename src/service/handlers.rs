@@ -61,6 +61,9 @@ async fn prepare(state: &AppState, body: Bytes) -> Result<Prepared, ApiError> {
     blocking(move || {
         let _parsing = budget.reserve(crate::budget::parse_bytes(body.len()))?;
         let request = RunRequest::parse(&body)?;
+        // A run whose estimate exceeds its limits is refused before any work.
+        request.check_settings(&limits)?;
+        crate::budget::admit(&request, &limits)?;
         let n = crate::budget::dofs(&request);
         let _assembly = if n <= limits.max_dofs {
             Some(budget.reserve(crate::budget::assembly_bytes(n))?)

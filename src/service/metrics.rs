@@ -130,6 +130,14 @@ impl Metrics {
         let _ = writeln!(out, "{n} {}", self.runs_in_flight());
         let n = family(
             &mut out,
+            "excavator_dyn_abandoned_analyses",
+            "gauge",
+            "Dense eigen-analyses still computing for runs that have ended (they cannot be \
+             interrupted; while there are max_concurrent_runs of them, runs get 503).",
+        );
+        let _ = writeln!(out, "{n} {}", crate::pipeline::abandoned_analyses());
+        let n = family(
+            &mut out,
             "excavator_dyn_runs_total",
             "counter",
             "Computations by how they ended (cancelled: the client went away).",

@@ -56,7 +56,9 @@ fn limits_text(published: &PublishedLimits) -> String {
          freedom and {} direct-method steps per run; simulated span up to {} s with a sample \
          interval of at least {} s; at most {} s of wall-clock time per run (then the stream \
          ends with an `error` event of kind `wall-time`); a sweep's total cost (Σ n³ + \
-         samples·n² over its cases) up to {:e}. Transport: {} runs at once, {} connections, \
+         samples·n² over its cases) up to {:e}; a run whose estimated peak memory exceeds \
+         {} bytes, or whose estimated time exceeds the wall-time limit, is refused before any \
+         work (422, problem type `cost`, with the estimate). Transport: {} runs at once, {} connections, \
          headers within {} s, a body within {} s (408), an idle connection closed after {} \
          s, a client that reads nothing for {} s cut off (its run stopped, `stalled`), {} \
          bytes of preparation memory at once (503 when busy). `GET /v1/limits` returns them.",
@@ -68,6 +70,7 @@ fn limits_text(published: &PublishedLimits) -> String {
         limits.min_interval_s,
         limits.max_wall_time_s,
         limits.max_sweep_cost,
+        limits.max_run_memory_bytes,
         published.service.max_concurrent_runs,
         published.service.max_connections,
         published.service.header_read_timeout_s,

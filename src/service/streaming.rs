@@ -116,16 +116,25 @@ impl Budget {
 }
 
 /// A run permit, now or never: 503 (counted) when none is free, or while draining.
+/// Dense analyses that ended runs have abandoned still hold their cores: while there are
+/// `max_concurrent_runs` of them, no run starts either, so that leaving runs and starting
+/// new ones cannot pile up work.
 pub fn take_permit(state: &AppState) -> Result<OwnedSemaphorePermit, ApiError> {
     if state.shutdown.is_draining() {
         return Err(ApiError::ShuttingDown);
     }
-    Arc::clone(&state.permits).try_acquire_owned().map_err(|_| {
+    let at_capacity = || {
         state.metrics.rejected_for_capacity();
         ApiError::AtCapacity {
             max_concurrent_runs: state.config.max_concurrent_runs,
         }
-    })
+    };
+    if crate::pipeline::abandoned_analyses() >= state.config.max_concurrent_runs {
+        return Err(at_capacity());
+    }
+    Arc::clone(&state.permits)
+        .try_acquire_owned()
+        .map_err(|_| at_capacity())
 }
 
 /// With a run permit (taken before preparation: at capacity, 503 at once), start the
@@ -152,7 +161,7 @@ pub fn respond(
         control,
         move |control, sink| match job {
             Job::Run => prepared.run(control, sink),
-            Job::Modes => prepared.modes(sink),
+            Job::Modes => prepared.modes(control, sink),
         },
     );
     let body = body_stream(events, encoder, cancel, state.shutdown.abort_signal());
