@@ -120,6 +120,19 @@ fn inverse_1norm_estimate(n: usize, lu: &PartialPivLu<Complex64>) -> f64 {
     est.max(2.0 * col_1norm(&alt) / (3.0 * n as f64))
 }
 
+/// Systems of fewer DOFs than this gain nothing from faer's thread pool.
+pub const PARALLEL_FROM_DOFS: usize = 64;
+
+/// For a process that analyses one system of `n` DOFs (the command line): below
+/// [`PARALLEL_FROM_DOFS`] faer runs sequentially, so that the process does not start a
+/// thread pool (one thread per CPU, and their wake-ups) for microseconds of work. A server,
+/// which keeps its pool, leaves the global setting alone.
+pub fn threads_for(n: usize) {
+    if n < PARALLEL_FROM_DOFS {
+        faer::set_global_parallelism(faer::Par::Seq);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -172,18 +185,5 @@ mod tests {
             condition_1norm(a.as_ref(), &a.partial_piv_lu()),
             f64::INFINITY
         );
-    }
-}
-
-/// Systems of fewer DOFs than this gain nothing from faer's thread pool.
-pub const PARALLEL_FROM_DOFS: usize = 64;
-
-/// For a process that analyses one system of `n` DOFs (the command line): below
-/// [`PARALLEL_FROM_DOFS`] faer runs sequentially, so that the process does not start a
-/// thread pool (one thread per CPU, and their wake-ups) for microseconds of work. A server,
-/// which keeps its pool, leaves the global setting alone.
-pub fn threads_for(n: usize) {
-    if n < PARALLEL_FROM_DOFS {
-        faer::set_global_parallelism(faer::Par::Seq);
     }
 }

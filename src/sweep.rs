@@ -90,6 +90,9 @@ pub enum SweepEvent {
     SweepSummary(SweepSummary),
     /// A case failed part-way.
     Error(CaseError),
+    /// How far the sweep has come (`stage` `cases`, `fraction` of the cases done), at most
+    /// every 0.5 s and only while no case has finished for that long.
+    Progress(crate::events::ProgressEvent),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
@@ -577,7 +580,28 @@ impl PreparedSweep {
             // Positions in `self.indices` that arrived before their turn (ordered only).
             let mut waiting = BTreeMap::new();
             let mut turn = 0;
-            for (i, ev) in rx {
+            let (started, mut done) = (std::time::Instant::now(), 0usize);
+            let interval = std::time::Duration::from_secs_f64(crate::events::PROGRESS_INTERVAL_S);
+            loop {
+                let (i, ev) = match rx.recv_timeout(interval) {
+                    Ok(v) => v,
+                    Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                    Err(mpsc::RecvTimeoutError::Timeout) => {
+                        // Nothing finished for a while: say how far, and learn whether
+                        // the client is still there.
+                        let ev = SweepEvent::Progress(crate::events::ProgressEvent {
+                            stage: "cases".into(),
+                            fraction: done as f64 / self.indices.len().max(1) as f64,
+                            elapsed_s: started.elapsed().as_secs_f64(),
+                        });
+                        if !cancelled && sink(ev).is_break() {
+                            cancelled = true;
+                            control.cancel.store(true, Ordering::Relaxed);
+                        }
+                        continue;
+                    }
+                };
+                done += 1;
                 accumulate(&mut acc, &ev);
                 let ready = if ordered {
                     waiting.insert(i, ev);

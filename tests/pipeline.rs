@@ -244,7 +244,9 @@ fn cli_run_streams_ndjson_and_exits_zero() {
         .collect();
     assert_eq!(lines[0]["event"], "run");
     assert_eq!(lines.last().unwrap()["event"], "summary");
-    assert_eq!(lines.len(), 4 + 501 + 1);
+    // `progress` lines come only from a stage that runs 0.5 s (a loaded machine).
+    let events = lines.iter().filter(|l| l["event"] != "progress").count();
+    assert_eq!(events, 4 + 501 + 1);
 }
 
 #[test]

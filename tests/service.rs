@@ -679,9 +679,12 @@ async fn first_byte_arrives_long_before_the_end() {
         "{streamed} of 400 001 samples streamed before the client read on"
     );
     let mut lines = first.iter().filter(|&&b| b == b'\n').count();
+    let mut progress = ProgressCount::default();
+    progress.feed(&first);
     let mut tail = first.to_vec();
     while let Some(c) = r.chunk().await.unwrap() {
         lines += c.iter().filter(|&&b| b == b'\n').count();
+        progress.feed(&c);
         tail.extend_from_slice(&c);
         if tail.len() > 8192 {
             tail.drain(..tail.len() - 4096);
@@ -691,7 +694,32 @@ async fn first_byte_arrives_long_before_the_end() {
         String::from_utf8_lossy(&tail).contains("\"event\":\"summary\""),
         "the run completes"
     );
-    assert_eq!(lines, 4 + 400_001 + 1);
+    // A long run may carry `progress` lines (at most one per 0.5 s) beside its events.
+    assert_eq!(lines - progress.n, 4 + 400_001 + 1);
+}
+
+/// The `progress` events of a stream read chunk by chunk (one may straddle two chunks).
+#[derive(Default)]
+struct ProgressCount {
+    carry: Vec<u8>,
+    n: usize,
+}
+
+impl ProgressCount {
+    const TAG: &'static [u8] = b"\"event\":\"progress\"";
+
+    fn feed(&mut self, chunk: &[u8]) {
+        let mut buf = std::mem::take(&mut self.carry);
+        let old = buf.len();
+        buf.extend_from_slice(chunk);
+        let k = Self::TAG.len();
+        if buf.len() >= k {
+            self.n += (0..=buf.len() - k)
+                .filter(|&i| i + k > old && buf[i] == b'"' && buf[i..].starts_with(Self::TAG))
+                .count();
+        }
+        self.carry = buf[buf.len().saturating_sub(k - 1)..].to_vec();
+    }
 }
 
 /// Poll until `f` holds (the server's side of a disconnect is asynchronous).
@@ -913,10 +941,12 @@ async fn a_million_samples_stream_in_bounded_memory() {
         .await
         .unwrap();
     let (mut bytes, mut lines, mut peak) = (0usize, 0usize, before);
+    let mut progress = ProgressCount::default();
     let mut tail = Vec::new();
     while let Some(c) = r.chunk().await.unwrap() {
         bytes += c.len();
         lines += c.iter().filter(|&&b| b == b'\n').count();
+        progress.feed(&c);
         tail.extend_from_slice(&c);
         if tail.len() > 8192 {
             tail.drain(..tail.len() - 4096);
@@ -925,7 +955,7 @@ async fn a_million_samples_stream_in_bounded_memory() {
     }
     let elapsed = started.elapsed();
     assert!(String::from_utf8_lossy(&tail).contains("\"event\":\"summary\""));
-    assert_eq!(lines, 4 + 1_000_001 + 1);
+    assert_eq!(lines - progress.n, 4 + 1_000_001 + 1);
     eprintln!(
         "{bytes} bytes in {:.2} s; server RSS {before} KiB before, {peak} KiB peak",
         elapsed.as_secs_f64()

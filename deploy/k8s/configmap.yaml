@@ -19,6 +19,11 @@ data:
   # Dense eigen-analysis of the 2n state matrix grows as n^2 in memory: 500 DOFs keep one
   # run well inside the 256 Mi container limit (the library default, 2000, does not).
   EXCAVATOR_DYN_MAX_DOFS: "500"
+  # 160 MiB: the estimated peak of one run (src/budget.rs; a dense run is ~404 n² bytes +
+  # 16 MiB, measured) must leave room for EXCAVATOR_DYN_MAX_CONCURRENT_RUNS (2) of them
+  # and the server (~36 MiB) within the 384 Mi container limit; a run estimated above it,
+  # or above EXCAVATOR_DYN_MAX_WALL_TIME_S, gets 422 before any work.
+  EXCAVATOR_DYN_MAX_RUN_MEMORY_BYTES: "167772160"
   EXCAVATOR_DYN_MAX_STEPS: "1000000"
   # The library default, kept visible here; max_samples bounds the output anyway.
   EXCAVATOR_DYN_MAX_T_END_S: "3600"
