@@ -438,7 +438,8 @@ pub struct Timings {
 pub const PROGRESS_INTERVAL_S: f64 = 0.5;
 
 /// How far a long stage has come (at most every [`PROGRESS_INTERVAL_S`]); it tells nothing
-/// about the results, and a client may ignore it.
+/// about the results, and a client may ignore it. Streams only: an `application/json`
+/// document and a `text/csv` table leave it out.
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct ProgressEvent {
     /// `modes` (the eigen-analysis and the exact solution's set-up) or `solution` (the

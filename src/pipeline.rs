@@ -912,11 +912,14 @@ fn fail(sink: &mut Sink<'_>, e: ErrorEvent) -> Outcome {
     Outcome::Failed(e)
 }
 
-/// Collect every event of a run (tests, `application/json` responses).
+/// Collect every event of a run but its `progress` events, which tell nothing once the
+/// run is over (tests, studies built on runs).
 pub fn collect(prepared: &Prepared, control: &Control) -> (Vec<Event>, Outcome) {
     let mut events = Vec::new();
     let outcome = prepared.run(control, &mut |e| {
-        events.push(e);
+        if !matches!(e, Event::Progress(_)) {
+            events.push(e);
+        }
         ControlFlow::Continue(())
     });
     (events, outcome)

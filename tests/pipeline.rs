@@ -308,9 +308,11 @@ fn cli_run_that_fails_mid_stream_exits_one() {
       "sampling": {"t_end_s": 10, "interval_s": 0.01}}"#;
     let (code, out, _) = cli(&["run", "-"], stiff);
     assert_eq!(code, 1);
+    // The long sample loop also carries `progress` lines: the events are the rest.
     let lines: Vec<serde_json::Value> = out
         .lines()
-        .map(|l| serde_json::from_str(l).expect("each line is JSON"))
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("each line is JSON"))
+        .filter(|l| l["event"] != "progress")
         .collect();
     let names: Vec<&str> = lines.iter().map(|l| l["event"].as_str().unwrap()).collect();
     assert_eq!(&names[..4], ["run", "system", "modes", "static"]);

@@ -63,6 +63,8 @@ impl Encoder {
                 write_json(out, ev);
                 out.extend_from_slice(b"\n\n");
             }
+            // One document read when the run is over: progress has nothing to say there.
+            Format::Json if matches!(ev, Event::Progress(_)) => {}
             Format::Json => {
                 if !self.first {
                     out.push(b',');
