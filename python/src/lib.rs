@@ -69,6 +69,7 @@ impl Item {
                 SweepEvent::Case(_) => "case",
                 SweepEvent::SweepSummary(_) => "sweep_summary",
                 SweepEvent::Error(_) => "error",
+                SweepEvent::Progress(_) => "progress",
             },
             Item::Measure(e) => match e {
                 MeasureEvent::Measurement(_) => "measurement",
@@ -242,6 +243,14 @@ fn problem_json(e: &InputError) -> String {
     serde_json::to_string(&Problem::from(e)).unwrap_or_else(|_| "{}".into())
 }
 
+/// A run's event to the stream, but its `progress` events: results carry none.
+fn forward_run(sink: &mut dyn FnMut(Item) -> ControlFlow<()>, e: Event) -> ControlFlow<()> {
+    match e {
+        Event::Progress(_) => ControlFlow::Continue(()),
+        e => sink(Item::of_run(e)),
+    }
+}
+
 /// Prepare `body` as a request of `kind` and start it, exactly as the CLI does.
 fn prepare(kind: &str, body: &[u8], workers: usize) -> Result<Option<Started>, String> {
     let limits = Limits::default();
@@ -251,16 +260,21 @@ fn prepare(kind: &str, body: &[u8], workers: usize) -> Result<Option<Started>, S
             let control = Control::new(p.limits.max_wall_time_s);
             let events = p.samples() + 8;
             let job: Job = match kind {
-                "run" => Box::new(move |c, sink| p.run(c, &mut |e| sink(Item::of_run(e)))),
-                "modes" => Box::new(move |_, sink| p.modes(&mut |e| sink(Item::of_run(e)))),
+                "run" => Box::new(move |c, sink| p.run(c, &mut |e| forward_run(sink, e))),
+                "modes" => Box::new(move |c, sink| p.modes(c, &mut |e| forward_run(sink, e))),
                 _ => return None,
             };
             Some((job, control, events))
         }),
         "sweep" => sweep::prepare(body, &limits, None).map(|s| {
             let events = s.case_count() + 2;
-            let job: Job =
-                Box::new(move |c, sink| s.run(workers, c, &mut |e| sink(Item::Sweep(Box::new(e)))));
+            let job: Job = Box::new(move |c, sink| {
+                s.run(workers, c, &mut |e| match e {
+                    // Progress is for streams a person watches; results carry none.
+                    SweepEvent::Progress(_) => ControlFlow::Continue(()),
+                    e => sink(Item::Sweep(Box::new(e))),
+                })
+            });
             Some((job, Control::unlimited(), events))
         }),
         "measure" => PreparedMeasurement::parse(body, &limits).map(|m| {
