@@ -31,9 +31,25 @@ DOCKERFILE = ROOT / "Dockerfile"
 COMPOSE = ROOT / "deploy" / "compose.yaml"
 K8S = ROOT / "deploy" / "k8s"
 
-# After the drain timeout the service gives aborted streams 2 s for their last event
-# (src/service/mod.rs, ABORT_GRACE) and the runtime 1 s to shut down.
-SHUTDOWN_SLACK_S = 3.0
+# A stop, after SIGTERM: the drain grace (/readyz fails, everything still served), the drain
+# (runs in flight go on, up to the drain timeout), then the open streams are ended and the
+# service waits for them up to the stall timeout + 2 s (src/service/mod.rs: stall_timeout +
+# ABORT_GRACE; 5 s + 2 s = 7 s with the defaults of src/service/config.rs), and the runtime
+# takes about 1 s to shut down. The ConfigMap's values are used where it sets them.
+DEFAULT_DRAIN_GRACE_S = 5.0
+DEFAULT_STALL_TIMEOUT_S = 5.0
+ABORT_GRACE_S = 2.0
+RUNTIME_SHUTDOWN_S = 1.0
+
+
+def stop_budget_s(limits: dict[str, str]) -> tuple[float, str]:
+    """The longest a stop takes after SIGTERM (before any preStop), and how it adds up."""
+    grace = as_number(limits.get("EXCAVATOR_DYN_DRAIN_GRACE_S", str(DEFAULT_DRAIN_GRACE_S)))
+    drain = as_number(limits["EXCAVATOR_DYN_DRAIN_TIMEOUT_S"])
+    stall = as_number(limits.get("EXCAVATOR_DYN_STALL_TIMEOUT_S", str(DEFAULT_STALL_TIMEOUT_S)))
+    total = grace + drain + stall + ABORT_GRACE_S + RUNTIME_SHUTDOWN_S
+    return total, (f"drain grace {grace:g} + drain {drain:g} + stall {stall:g} + {ABORT_GRACE_S:g} "
+                   f"+ {RUNTIME_SHUTDOWN_S:g} s")
 
 # ConfigMap keys that /v1/limits does not publish, and where they are checked instead.
 NOT_IN_LIMITS = {
@@ -166,9 +182,8 @@ def check_compose(limits: dict[str, str], df: dict) -> None:
           "log format as in the image")
     grace = svc.get("stop_grace_period", "10s")
     m = re.fullmatch(r"(\d+)s", str(grace))
-    drain = as_number(limits["EXCAVATOR_DYN_DRAIN_TIMEOUT_S"])
-    check(bool(m) and int(m.group(1)) > drain + SHUTDOWN_SLACK_S,
-          f"stop_grace_period {grace} > drain {drain:g} s + {SHUTDOWN_SLACK_S:g} s")
+    stop, parts = stop_budget_s(limits)
+    check(bool(m) and int(m.group(1)) > stop, f"stop_grace_period {grace} > {parts} = {stop:g} s")
 
 
 def check_pod_security(where: str, pod: dict, df: dict) -> None:
@@ -217,10 +232,10 @@ def check_k8s(docs: dict[str, dict], df: dict) -> None:
           "Deployment log format as in the image")
     pre = c.get("lifecycle", {}).get("preStop", {}).get("exec", {}).get("command", [])
     pre_s = float(pre[-1]) if pre and pre[0] == "sleep" else 0.0
-    drain = as_number(limits["EXCAVATOR_DYN_DRAIN_TIMEOUT_S"])
+    stop, parts = stop_budget_s(limits)
     tgp = pod.get("terminationGracePeriodSeconds", 30)
-    check(tgp > pre_s + drain + SHUTDOWN_SLACK_S,
-          f"terminationGracePeriodSeconds {tgp} > preStop {pre_s:g} + drain {drain:g} + {SHUTDOWN_SLACK_S:g} s")
+    check(tgp > pre_s + stop,
+          f"terminationGracePeriodSeconds {tgp} > preStop {pre_s:g} + {parts} = {pre_s + stop:g} s")
 
     svc = docs["Service/excavator-dyn"]
     check(svc["spec"].get("type", "ClusterIP") == "ClusterIP", "Service is ClusterIP")

@@ -45,8 +45,9 @@ services:
     security_opt:
       - no-new-privileges:true
     restart: unless-stopped
-    # Longer than EXCAVATOR_DYN_DRAIN_TIMEOUT_S (20 s) + the service's 3 s to close
-    # aborted streams: SIGTERM starts the drain, Docker sends SIGKILL only after this.
+    # Longer than the whole stop: EXCAVATOR_DYN_DRAIN_TIMEOUT_S (20 s) + the wait for aborted
+    # streams (the stall timeout, 5 s, + 2 s) + 1 s runtime shutdown = 28 s: SIGTERM starts
+    # the drain, Docker sends SIGKILL only after this.
     stop_signal: SIGTERM
     stop_grace_period: 30s
     # Same sizing as the Kubernetes Deployment (see the comment there): a run takes a few

@@ -34,10 +34,10 @@ data:
   # is the HPA's to absorb by adding replicas.
   EXCAVATOR_DYN_MAX_CONCURRENT_RUNS: "2"
   # On SIGTERM, how long runs in flight may go on. The Deployment's
-  # terminationGracePeriodSeconds (35) must exceed its preStop sleep (5) + this + 3 s, or
+  # terminationGracePeriodSeconds (35) must exceed its preStop sleep (5) + this + 8 s, or
   # the kubelet kills runs the drain is still finishing (ci/validate-deploy.sh checks).
   EXCAVATOR_DYN_DRAIN_TIMEOUT_S: "20"
   # The grace during which /readyz fails but everything is still served: the preStop
   # sleep (5 s) already gives the endpoints that time, so none here (a stop's total stays
-  # 5 + 0 + 20 + the stall timeout and 2 s for final events, within 35 s).
+  # 5 + 0 + 20 + the stall timeout (5 s) and 2 s for final events + 1 s = 33 s, within 35 s).
   EXCAVATOR_DYN_DRAIN_GRACE_S: "0"

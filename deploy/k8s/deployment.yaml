@@ -30,8 +30,8 @@ spec:
       # The service calls no Kubernetes API.
       automountServiceAccountToken: false
       # Longer than the whole stop: preStop (5 s) + EXCAVATOR_DYN_DRAIN_TIMEOUT_S (20 s in
-      # the ConfigMap) + the service's 2 s for aborted streams to send their last event +
-      # 1 s runtime shutdown = 28 s; SIGKILL comes only after this.
+      # the ConfigMap) + the wait for aborted streams to send their last event (the stall
+      # timeout, 5 s, + 2 s) + 1 s runtime shutdown = 33 s; SIGKILL comes only after this.
       terminationGracePeriodSeconds: 35
       securityContext:
         # uid/gid 10001 is the image's `excavator` user (Dockerfile).
