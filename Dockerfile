@@ -52,11 +52,14 @@ RUN mkdir -p src \
 #    include_str!s; benches/ and tests/ are cargo targets the manifest declares. The
 #    .dockerignore is an allow-list of exactly these (a directory a branch does not have
 #    yet is simply absent), so `COPY . .` sends nothing else.
+#    The release profile keeps line tables for profiling (`debug = 1`): `install -s` strips
+#    them and the symbols from the image's copy (12 MB instead of 76 MB; a panic message
+#    still names its file and line, a backtrace no longer names functions).
 COPY . .
 RUN cargo build --release --locked \
  # A stub binary prints nothing: make sure the real one was built.
  && target/release/excavator-dyn --version | grep -q '^excavator-dyn ' \
- && install -m 0755 target/release/excavator-dyn /usr/local/bin/excavator-dyn
+ && install -s -m 0755 target/release/excavator-dyn /usr/local/bin/excavator-dyn
 
 # ---------------------------------------------------------------------------------------
 # Runtime. Same Debian release as the builder (glibc). ca-certificates for any outbound
