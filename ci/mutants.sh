@@ -13,7 +13,9 @@
 # Only the test binaries that exercise these stages run for each mutant (the transport
 # tests cannot see an assembly or indicator mutant that these miss): report,
 # assembly_reference, excavator_model, paper, pipeline, properties, and the crate's unit
-# tests. Results: target/mutants/mutants.out/{caught,missed,timeout,unviable}.txt.
+# tests; MUTANT_TESTS="--lib --test report ..." narrows or widens that set, MUTANT_JOBS
+# runs that many mutants at once. Results: target/mutants/mutants.out/{caught,missed,
+# timeout,unviable}.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 shard=${1:-0/1}
@@ -37,7 +39,6 @@ exec cargo mutants "${args[@]}" \
   --baseline skip \
   --timeout 300 \
   --build-timeout 900 \
-  --jobs 1 \
+  --jobs "${MUTANT_JOBS:-1}" \
   --output target/mutants \
-  -- --lib --test report --test assembly_reference --test excavator_model \
-  --test paper --test pipeline --test properties
+  -- ${MUTANT_TESTS:---lib --test report --test assembly_reference --test excavator_model --test paper --test pipeline --test properties}
