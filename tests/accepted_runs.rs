@@ -102,13 +102,10 @@ fn absurd_measurements_are_refused() {
 
 /// A 2-DOF system drawn over the accepted magnitudes: a scale s of the whole machine
 /// (10⁻³ … 10⁹, so entries reach the bounds), natural frequencies 10⁻¹ … 10³ rad/s, any
-/// damping, initial conditions up to ±10; the exact solution only.
-///
-/// With a direct method the range is narrower (s ≤ 1, ω ≤ 100 rad/s): diffsol's BDF fails at
-/// its first step ("step size is too small at time = 0") for stiffness entries of a few 10⁶
-/// and up, whatever the frequency (m = 100 kg, ω = 194 rad/s, x1(0) = 1 m fails; m = 10 kg
-/// passes). That is a scaling limitation of the direct integration, not a range validation
-/// can name; it is reported, not hidden.
+/// damping, initial conditions up to ±10, with the exact solution only or a direct method
+/// beside it. (BDF once failed at its first step here for a heavy machine, m = 100 kg
+/// against K = 4e6 N/m: diffsol started from f(y0) as if it were ẏ; the start now uses
+/// M⁻¹ f(y0), see `tests/solutions.rs`.)
 fn system() -> impl Strategy<Value = Value> {
     (
         prop_oneof![Just("none"), Just("bdf"), Just("tr-bdf2")],
@@ -121,12 +118,7 @@ fn system() -> impl Strategy<Value = Value> {
     )
         .prop_map(
             |(method, u, (m1, m2), (cm, ck), (u1, u2), (zeta, cf), (q, v, neg))| {
-                let exact_only = method == "none";
-                let (scale, (w_lo, w_hi)) = if exact_only {
-                    (-3.0 + 12.0 * u, (-1.0, 3.0))
-                } else {
-                    (-3.0 + 3.0 * u, (-1.0, 2.0))
-                };
+                let (scale, (w_lo, w_hi)) = (-3.0 + 12.0 * u, (-1.0, 3.0));
                 let s = 10f64.powf(scale);
                 let (m1, m2) = (m1 * s, m2 * s);
                 let mc = cm * (m1 * m2).sqrt() * 0.5;

@@ -747,3 +747,42 @@ fn large_sparse_system_uses_the_sparse_backend_and_matches_exact() {
         assert!(err <= 1e-5, "{err:e}");
     }
 }
+
+#[test]
+fn bdf_starts_on_heavy_stiff_undamped_systems() {
+    // diffsol starts a mass-matrix problem from f(y0) as if it were ẏ (off by M); for
+    // m = 100 kg, k = 3.8e6 N/m that once made BDF's first step shrink to nothing at t = 0.
+    // The start now uses M⁻¹ f(y0): the same ω = 194 rad/s at every mass from 1 kg to 1e5 kg
+    // follows the closed form to the default tolerance's promise.
+    let sampling = Sampling {
+        t_end_s: 1.0,
+        interval_s: 0.005,
+    };
+    let omega: f64 = 194.0;
+    let mut steps = Vec::new();
+    for m in [1.0, 100.0, 1e3, 1e5] {
+        let k = m * omega * omega;
+        let sys = sdof(m, 0.0, k);
+        let y0 = [1.0, 0.0];
+        let (stats, got) = run_direct(
+            &sys,
+            &y0,
+            &settings(DirectMethod::Bdf, 1e-8, 1e-10),
+            &sampling,
+            1_000_000,
+        )
+        .unwrap_or_else(|e| panic!("m = {m} kg: {e}"));
+        let reference: Vec<Vec<f64>> = (0..sampling.count())
+            .map(|i| vec![sdof_closed_form(m, 0.0, k, 1.0, 0.0, sampling.time(i))])
+            .collect();
+        let err = rel_error(&got, &reference, 1);
+        println!("m = {m} kg: error {err:.2e}, {} steps", stats.steps);
+        assert!(err <= 1e-5, "m = {m} kg: {err:e}");
+        steps.push(stats.steps as f64);
+    }
+    // The mass no longer matters to the integration: the same number of steps within 20 %.
+    let (lo, hi) = steps
+        .iter()
+        .fold((f64::MAX, 0.0f64), |(l, h), s| (l.min(*s), h.max(*s)));
+    assert!(hi <= 1.2 * lo, "steps {steps:?}");
+}

@@ -14,7 +14,7 @@ use crate::system::LinearSystem;
 use diffsol::error::OdeSolverError;
 use diffsol::{
     DiffsolError, FaerSparseLU, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeEquations,
-    OdeSolverMethod, OdeSolverProblem, OdeSolverStopReason, Op, Vector,
+    OdeSolverMethod, OdeSolverProblem, OdeSolverState, OdeSolverStopReason, Op, Tableau, Vector,
 };
 
 /// From this many states on, a sparse enough system goes to the sparse backend: below it a
@@ -84,20 +84,34 @@ macro_rules! backend_runner {
             };
             let setup = |e: DiffsolError| SolveError::Setup(format!("diffsol solver: {e}"));
             let result = match settings.method {
+                // Every method starts from the true rate ẏ = blkdiag(I, M)⁻¹ f(y0), not
+                // f(y0) (see `FirstOrderForm::initial_rate`), with its first step sized on it.
                 DirectMethod::Bdf => {
-                    let solver = problem.bdf::<$ls>().map_err(setup)?;
+                    let mut state = problem.bdf_state::<$ls>().map_err(setup)?;
+                    start_from_true_rate(&mut state, form, y0, settings, 1);
+                    let solver = problem.bdf_solver::<$ls>(state).map_err(setup)?;
                     drive(
                         solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
                     )
                 }
                 DirectMethod::TrBdf2 => {
-                    let solver = problem.tr_bdf2::<$ls>().map_err(setup)?;
+                    let tableau = Tableau::<f64>::tr_bdf2();
+                    let mut state = problem
+                        .rk_state_and_consistent::<$ls>(&tableau)
+                        .map_err(setup)?;
+                    start_from_true_rate(&mut state, form, y0, settings, tableau.order());
+                    let solver = problem.tr_bdf2_solver::<$ls>(state).map_err(setup)?;
                     drive(
                         solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
                     )
                 }
                 DirectMethod::Esdirk34 => {
-                    let solver = problem.esdirk34::<$ls>().map_err(setup)?;
+                    let tableau = Tableau::<f64>::esdirk34();
+                    let mut state = problem
+                        .rk_state_and_consistent::<$ls>(&tableau)
+                        .map_err(setup)?;
+                    start_from_true_rate(&mut state, form, y0, settings, tableau.order());
+                    let solver = problem.esdirk34_solver::<$ls>(state).map_err(setup)?;
                     drive(
                         solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
                     )
@@ -124,6 +138,24 @@ backend_runner!(
     FaerSparseLU<f64>,
     "sparse-faer-lu"
 );
+
+/// diffsol starts a mass-matrix problem from f(y0) as if it were ẏ; replace it by the true
+/// rate and the first step sized on it (a heavy M otherwise drives the first step to zero).
+fn start_from_true_rate<V, S>(
+    state: &mut S,
+    form: &FirstOrderForm,
+    y0: &[f64],
+    settings: &DirectSettings,
+    order: usize,
+) where
+    V: Vector<T = f64>,
+    S: OdeSolverState<V>,
+{
+    let s = state.as_mut();
+    let rate = form.initial_rate(y0);
+    s.dy.copy_from(&V::from_slice(&rate, s.dy.context().clone()));
+    *s.h = form.initial_step(y0, settings.rtol, settings.atol, order);
+}
 
 /// Step the solver to the last sample, emitting every sample it passes (interpolated by the
 /// method's own dense output), and collect the statistics (also on failure, for the log).

@@ -97,6 +97,99 @@ impl FirstOrderForm {
         }
     }
 
+    /// ẏ at y: [q̇, M⁻¹(−K q − F q̇)]. diffsol starts a mass-matrix problem from f(y) as if
+    /// it were ẏ, which is off by M; for a heavy system (M of 100 kg against K of 1e6 N/m)
+    /// BDF's first difference is then so wrong that its step shrinks to nothing at t = 0.
+    /// The start is corrected with this rate (docs/model.md §7). M is symmetric positive
+    /// definite, so conjugate gradients with a Jacobi preconditioner over the stored
+    /// non-zeros solve it in O(nnz) per iteration, with no dense work.
+    pub(super) fn initial_rate(&self, y: &[f64]) -> Vec<f64> {
+        let n = self.n;
+        let mut rate = vec![0.0; 2 * n];
+        self.apply(y, &mut rate);
+        let b = rate[n..].to_vec();
+        let diag: Vec<f64> = (0..n)
+            .map(|i| {
+                let r = self.m.row_start[i]..self.m.row_start[i + 1];
+                self.m.cols[r.clone()]
+                    .iter()
+                    .zip(&self.m.vals[r])
+                    .find(|(&j, _)| j == i)
+                    .map_or(1.0, |(_, &v)| if v > 0.0 { v } else { 1.0 })
+            })
+            .collect();
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let b_norm = dot(&b, &b).sqrt();
+        let mut x: Vec<f64> = b.iter().zip(&diag).map(|(b, d)| b / d).collect();
+        if b_norm == 0.0 {
+            rate[n..].copy_from_slice(&x);
+            return rate;
+        }
+        let mx = |x: &[f64]| (0..n).map(|i| self.m.row_dot(i, x)).collect::<Vec<f64>>();
+        let mut r: Vec<f64> = b.iter().zip(mx(&x)).map(|(b, m)| b - m).collect();
+        let mut z: Vec<f64> = r.iter().zip(&diag).map(|(r, d)| r / d).collect();
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        for _ in 0..(2 * n + 20) {
+            if dot(&r, &r).sqrt() <= 1e-14 * b_norm {
+                break;
+            }
+            let mp = mx(&p);
+            let pmp = dot(&p, &mp);
+            if pmp.is_nan() || pmp <= 0.0 {
+                break;
+            }
+            let alpha = rz / pmp;
+            for i in 0..n {
+                x[i] += alpha * p[i];
+                r[i] -= alpha * mp[i];
+                z[i] = r[i] / diag[i];
+            }
+            let rz_next = dot(&r, &z);
+            let beta = rz_next / rz;
+            rz = rz_next;
+            for i in 0..n {
+                p[i] = z[i] + beta * p[i];
+            }
+        }
+        if x.iter().all(|v| v.is_finite()) {
+            rate[n..].copy_from_slice(&x);
+        }
+        rate
+    }
+
+    /// The first step for a method of order `order`, by the rule diffsol applies (Hairer,
+    /// Nørsett and Wanner I, §II.4) but on the true rates of `initial_rate`, in diffsol's
+    /// weighted RMS norm (weights atol + rtol |y0|).
+    pub(super) fn initial_step(&self, y0: &[f64], rtol: f64, atol: f64, order: usize) -> f64 {
+        let norm = |v: &[f64]| {
+            let s: f64 = v
+                .iter()
+                .zip(y0)
+                .map(|(v, y)| (v / (atol + rtol * y.abs())).powi(2))
+                .sum();
+            (s / v.len() as f64).sqrt()
+        };
+        let f0 = self.initial_rate(y0);
+        let (d0, d1) = (norm(y0), norm(&f0));
+        let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+            1e-6
+        } else {
+            0.01 * d0 / d1
+        };
+        let y1: Vec<f64> = y0.iter().zip(&f0).map(|(y, f)| y + h0 * f).collect();
+        let f1 = self.initial_rate(&y1);
+        let df: Vec<f64> = f1.iter().zip(&f0).map(|(a, b)| a - b).collect();
+        let d2 = norm(&df) / h0;
+        let max_d = d1.max(d2);
+        let h1 = if max_d < 1e-15 {
+            (h0 * 1e-3).max(1e-6)
+        } else {
+            (0.01 / max_d).powf(1.0 / (1.0 + order as f64))
+        };
+        (100.0 * h0).min(h1)
+    }
+
     /// out = blkdiag(I, M) v + β out (diffsol's mass gemv convention).
     pub(super) fn mass_gemv(&self, v: &[f64], beta: f64, out: &mut [f64]) {
         let n = self.n;
@@ -122,6 +215,30 @@ impl FirstOrderForm {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn initial_rate_solves_the_mass() {
+        // M a = −K q − F v for a coupled 3 × 3 system, checked by multiplying back.
+        let sys = LinearSystem {
+            coordinates: vec!["a".into(), "b".into(), "c".into()],
+            m: DMatrix::from_row_slice(3, 3, &[200.0, 30.0, 0.0, 30.0, 50.0, 5.0, 0.0, 5.0, 1.0]),
+            f: DMatrix::from_row_slice(3, 3, &[0.3, -0.1, 0.0, -0.1, 0.2, 0.0, 0.0, 0.0, 0.1]),
+            k: DMatrix::from_row_slice(3, 3, &[4e6, -1e6, 0.0, -1e6, 2e6, -1e5, 0.0, -1e5, 1e5]),
+        };
+        let form = FirstOrderForm::new(&sys);
+        let y = [1.0, -0.5, 0.25, 2.0, 0.0, -1.0];
+        let rate = form.initial_rate(&y);
+        assert_eq!(&rate[..3], &y[3..]);
+        let mut f = [0.0; 6];
+        form.apply(&y, &mut f);
+        let ma = &sys.m * nalgebra::DVector::from_column_slice(&rate[3..]);
+        for i in 0..3 {
+            assert!(
+                (ma[i] - f[3 + i]).abs() <= 1e-12 * f[3 + i].abs().max(1.0),
+                "{ma} vs {f:?}"
+            );
+        }
+    }
 
     #[test]
     fn apply_and_mass_match_dense_products() {
