@@ -160,8 +160,8 @@ export class MachineView {
     const k = Math.min(this.index, run.t.length - 1);
     // After the nonlinear integration ended (the machine lies over), its last state stays.
     let j = k;
-    if (src === "nonlinear") while (j > 0 && !run.nonlinearRows[j]) j--;
-    const row = src === "nonlinear" ? run.nonlinearRows[j] : run.exactRows[k];
+    if (src === "nonlinear") while (j > 0 && !run.nonlinearRows.has(j)) j--;
+    const row = src === "nonlinear" ? run.nonlinearRows.row(j) : run.exactRows.row(k);
     if (row) names.forEach((c, i) => (q[i] = row[run.coordinates.indexOf(c)] ?? 0));
     x1 = src === "nonlinear" ? (run.nlX1[j] ?? 0) : run.coordinates.includes("x1") ? (row?.[run.coordinates.indexOf("x1")] ?? 0) : 0;
     return { q, x1, kind: src, t: run.t[k], k, j };
@@ -207,13 +207,13 @@ export class MachineView {
       const arm = (k) => Math.hypot(j[5][0] - j[k][0], j[5][1] - j[k][1]);
       const [l3, l4, l5] = [arm(2), arm(3), arm(4)];
       const peak = this.autoPeak;
-      const v = (row, i) => (i >= 0 ? Math.abs(row[i]) : 0);
-      for (let k = this.autoDone; k < run.t.length; k++) {
-        const row = run.exactRows[k];
-        peak.under = Math.max(peak.under, v(row, i0) + r * v(row, i1) + v(row, ix));
-        peak.arm = Math.max(peak.arm, l3 * v(row, i3) + l4 * v(row, i4) + l5 * v(row, i5));
+      const rows = run.exactRows;
+      const v = (k, i) => (i >= 0 ? Math.abs(rows.get(k, i)) : 0);
+      for (let k = this.autoDone; k < rows.length; k++) {
+        peak.under = Math.max(peak.under, v(k, i0) + r * v(k, i1) + v(k, ix));
+        peak.arm = Math.max(peak.arm, l3 * v(k, i3) + l4 * v(k, i4) + l5 * v(k, i5));
       }
-      this.autoDone = run.t.length;
+      this.autoDone = rows.length;
       this.auto = { under: niceFactor(peak.under, 0.08), arm: niceFactor(peak.arm, 0.35) };
     }
     return this.auto;

@@ -5,6 +5,87 @@ import { displayUnit } from "./lib.js";
 
 let runCounter = 0;
 
+/**
+ * Rows of a fixed width in one growing Float64Array (no object per sample): a run of
+ * millions of samples is a few flat buffers. `row(k)` is a view (or null where the row is
+ * absent), `get(k, i)` one value; `at(k)` is `row(k)`, so that a Rows reads like an array
+ * of rows where one is needed (`rows[k]` is not: use `row`).
+ */
+export class Rows {
+  constructor() {
+    this.width = 0;
+    this.length = 0;
+    this.data = new Float64Array(0);
+    this.present = new Uint8Array(0);
+  }
+
+  reserve(n) {
+    if (n <= this.present.length) return;
+    const cap = Math.max(n, 2 * this.present.length, 1024);
+    const data = new Float64Array(cap * this.width);
+    data.set(this.data.subarray(0, this.length * this.width));
+    const present = new Uint8Array(cap);
+    present.set(this.present.subarray(0, this.length));
+    this.data = data;
+    this.present = present;
+  }
+
+  /** Append one row (an array or typed array of the width), or null (absent). */
+  push(row) {
+    if (row && !this.width) this.width = row.length;
+    this.reserve(this.length + 1);
+    if (row) {
+      this.data.set(row, this.length * this.width);
+      this.present[this.length] = 1;
+    }
+    this.length++;
+  }
+
+  /** Append n rows of `width` values from `flat` (row k at k·stride); a row is absent where its first value is NaN. */
+  pushFlat(flat, n, width, stride = width) {
+    if (!this.width) this.width = width;
+    this.reserve(this.length + n);
+    const w = this.width;
+    const data = this.data;
+    const present = this.present;
+    for (let k = 0; k < n; k++) {
+      const from = k * stride;
+      if (Number.isNaN(flat[from])) continue;
+      const to = (this.length + k) * w;
+      for (let j = 0; j < w; j++) data[to + j] = flat[from + j];
+      present[this.length + k] = 1;
+    }
+    this.length += n;
+  }
+
+  /** Append n absent rows. */
+  pushAbsent(n) {
+    this.reserve(this.length + n);
+    this.length += n;
+  }
+
+  has(k) {
+    return this.present[k] === 1;
+  }
+
+  get(k, i) {
+    return this.data[k * this.width + i];
+  }
+
+  row(k) {
+    return this.present[k] === 1 ? this.data.subarray(k * this.width, (k + 1) * this.width) : null;
+  }
+
+  at(k) {
+    return this.row(k);
+  }
+
+  /** Every row as an array of views (for an export). */
+  toArray() {
+    return Array.from({ length: this.length }, (_, k) => this.row(k));
+  }
+}
+
 export const nextRunNumber = () => runCounter + 1;
 
 export class Run {
@@ -20,9 +101,9 @@ export class Run {
     this.interval = 0;
     this.tEnd = 0;
     this.t = [];
-    this.exactRows = [];
-    this.directRows = [];
-    this.nonlinearRows = []; // q of the nonlinear model, or null
+    this.exactRows = new Rows();
+    this.directRows = new Rows();
+    this.nonlinearRows = new Rows(); // q of the nonlinear model (absent after its integration ended)
     this.far = []; // far-track reaction [N], linear model
     this.near = [];
     this.nlFar = []; // nonlinear model's reactions [N] and far-track lift [m]
@@ -91,19 +172,28 @@ export class Run {
   samples(b) {
     const w = b.width;
     const nw = w + 4;
+    const n = b.n;
     const val = (x) => (Number.isNaN(x) ? null : x);
-    for (let k = 0; k < b.n; k++) {
+    for (let k = 0; k < n; k++) {
       this.t.push(b.t[k]);
-      this.exactRows.push(b.exact.subarray(k * w, (k + 1) * w));
-      this.directRows.push(b.direct && !Number.isNaN(b.direct[k * w]) ? b.direct.subarray(k * w, (k + 1) * w) : null);
       this.far.push(val(b.far[k]));
       this.near.push(val(b.near[k]));
-      const has = b.nl && !Number.isNaN(b.nl[k * nw + w]);
-      this.nonlinearRows.push(has ? b.nl.subarray(k * nw, k * nw + w) : null);
-      this.nlX1.push(has ? b.nl[k * nw + w] : null);
-      this.nlNear.push(has ? b.nl[k * nw + w + 1] : null);
-      this.nlFar.push(has ? b.nl[k * nw + w + 2] : null);
-      this.nlLift.push(has ? b.nl[k * nw + w + 3] : null);
+    }
+    this.exactRows.pushFlat(b.exact, n, w);
+    if (b.direct) this.directRows.pushFlat(b.direct, n, w);
+    else this.directRows.pushAbsent(n);
+    if (b.nl) {
+      this.nonlinearRows.pushFlat(b.nl, n, w, nw);
+      for (let k = 0; k < n; k++) {
+        const has = !Number.isNaN(b.nl[k * nw + w]);
+        this.nlX1.push(has ? b.nl[k * nw + w] : null);
+        this.nlNear.push(has ? b.nl[k * nw + w + 1] : null);
+        this.nlFar.push(has ? b.nl[k * nw + w + 2] : null);
+        this.nlLift.push(has ? b.nl[k * nw + w + 3] : null);
+      }
+    } else {
+      // No nonlinear model: its per-sample arrays stay short (a missing entry reads as none).
+      this.nonlinearRows.pushAbsent(n);
     }
     this.lines.push(b.bytes);
   }
@@ -131,10 +221,8 @@ export class Run {
       const i = this.coordinates.indexOf(name);
       const { scale } = this.unitOf(name);
       const rows = kind === "exact" ? this.exactRows : kind === "direct" ? this.directRows : this.nonlinearRows;
-      for (let k = values.length; k < this.t.length; k++) {
-        const row = rows[k];
-        values.push(i >= 0 && row ? row[i] * scale : null);
-      }
+      const end = Math.min(this.t.length, rows.length);
+      for (let k = values.length; k < end; k++) values.push(i >= 0 && rows.has(k) ? rows.get(k, i) * scale : null);
     }
     return values;
   }
