@@ -221,8 +221,8 @@ fn stdout_sink(bar: &indicatif::ProgressBar) -> impl FnMut(Event) -> ControlFlow
     move |ev: Event| {
         if let Event::Progress(p) = &ev {
             if bar.message() != p.stage {
-                bar.set_message(p.stage.clone());
                 bar.reset_elapsed();
+                bar.set_message(p.stage.clone());
             }
             bar.set_position((p.fraction * 1000.0).round() as u64);
         }
