@@ -10,7 +10,7 @@ max |q_ref| over every output, q_ref the expm propagation.
 
     python3 bench/compare_scipy.py                    # default machine, 60 and 600 DOF
     python3 bench/compare_scipy.py --sizes 60,600,2000 --repeat 3
-    python3 bench/compare_scipy.py --sizes "" --repeat 20   # the default machine's goals only
+    OPENBLAS_NUM_THREADS=1 python3 bench/compare_scipy.py --sizes "" --repeat 20   # the goals
 
 For the default machine it also prints the two goals of the whole process, measured in
 this one run: at least 100 x faster than SciPy Radau, and at most 2 x NumPy's expm
@@ -251,6 +251,10 @@ def main():
             radau = t_rad / t_ours
             vs_expm = t_ours / t_expm
             load = " ".join(f"{v:.2f}" for v in os.getloadavg())
+            if os.environ.get("OPENBLAS_NUM_THREADS") != "1":
+                print(f"{'':<24} (BLAS threads not pinned: OpenBLAS's spinning threads can "
+                      f"inflate expm several-fold on a loaded machine; for the goals run with "
+                      f"OPENBLAS_NUM_THREADS=1, as excavator-dyn is single-threaded here)")
             print(f"{'':<24} goals, whole process: {radau:.0f}x SciPy Radau (goal >= 100x: "
                   f"{'met' if radau >= 100 else 'NOT met'}), {vs_expm:.2f}x NumPy expm "
                   f"propagation (goal <= 2x: {'met' if vs_expm <= 2 else 'NOT met'}); "
