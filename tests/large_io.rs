@@ -170,13 +170,21 @@ fn read_until(s: &mut TcpStream, want: &str) -> String {
 fn progress_comes_during_the_eigen_stage_and_a_client_that_leaves_frees_its_permit() {
     // Two permits: the abandoned decomposition counts against them until it finishes.
     let server = ServerProcess::start(&["--max-concurrent-runs", "2"]);
-    // 900 DOF: the dense decomposition of the 1800-state matrix takes seconds.
-    let mut s = request(
-        server.addr,
-        "POST",
-        "/v1/runs",
-        &run_body(900, json!({"t_end_s": 0.1, "interval_s": 0.01})),
-    );
+    // 900 DOF: the dense decomposition of the 1800-state matrix takes seconds. Where the
+    // request has a `modes` choice (large systems otherwise get their lowest modes by an
+    // iterative solver, which checks its control itself), every mode is asked for: dense.
+    let openapi: Value = serde_json::from_str(
+        get(server.addr, "/openapi.json")
+            .split_once("\r\n\r\n")
+            .map_or("", |(_, b)| b),
+    )
+    .expect("the OpenAPI document");
+    let mut body: Value =
+        serde_json::from_str(&run_body(900, json!({"t_end_s": 0.1, "interval_s": 0.01}))).unwrap();
+    if !openapi["components"]["schemas"]["RunRequest"]["properties"]["modes"].is_null() {
+        body["modes"] = json!("all");
+    }
+    let mut s = request(server.addr, "POST", "/v1/runs", &body.to_string());
     let seen = read_until(&mut s, "\"event\":\"progress\"");
     assert!(seen.contains("HTTP/1.1 200"), "{seen}");
     let line = seen
