@@ -25,6 +25,7 @@ pub mod problem;
 pub mod report;
 pub mod service;
 pub mod solutions;
+pub mod sparse;
 pub mod sweep;
 pub mod system;
 pub mod web;

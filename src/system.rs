@@ -2,7 +2,23 @@
 //! between assembly and the solution methods. Nothing below this type knows whether the
 //! matrices came from an excavator or from a user.
 
+use crate::sparse::SparseMatrix;
 use nalgebra::DMatrix;
+
+/// M, F and K by their non-zeros: what the large-n path (partial modes, truncated modal
+/// solution, sparse direct methods) works on, in O(nnz) memory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SparseSystem {
+    pub m: SparseMatrix,
+    pub f: SparseMatrix,
+    pub k: SparseMatrix,
+}
+
+impl SparseSystem {
+    pub fn dofs(&self) -> usize {
+        self.m.n()
+    }
+}
 
 /// A linear, time-invariant, homogeneous second-order system with named coordinates.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,6 +37,15 @@ impl LinearSystem {
     /// Number of degrees of freedom n (the state has 2n entries: q then q̇).
     pub fn dofs(&self) -> usize {
         self.coordinates.len()
+    }
+
+    /// The non-zeros of M, F and K.
+    pub fn sparse(&self) -> SparseSystem {
+        SparseSystem {
+            m: SparseMatrix::from_dense(&self.m),
+            f: SparseMatrix::from_dense(&self.f),
+            k: SparseMatrix::from_dense(&self.k),
+        }
     }
 
     /// Index of a coordinate by name.

@@ -8,9 +8,15 @@
 //! - [`complex_modes`]: eigenvalues and eigenvectors of the first-order state matrix
 //!   A = [[0, I], [-M⁻¹K, -M⁻¹F]] by faer's real non-symmetric `Mat::eigen`. M⁻¹ is never
 //!   formed: M⁻¹K and M⁻¹F come from Cholesky solves.
+//! - [`lowest_normal_modes`] and [`projected_complex_modes`]: the partial path for large
+//!   sparse systems, the lowest k normal modes by shift-invert Lanczos ([`lanczos`]) and the
+//!   complex modes of the system projected onto them (M, F, K → I, ΦᵀFΦ, Ω²), each pair with
+//!   its residual in the full quadratic eigenproblem.
+
+pub mod lanczos;
 
 use crate::linalg;
-use crate::system::LinearSystem;
+use crate::system::{LinearSystem, SparseSystem};
 use faer::linalg::solvers::Solve;
 use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
@@ -23,6 +29,8 @@ pub enum AnalysisError {
     MassNotPositiveDefinite,
     #[error("eigen-decomposition failed: {0}")]
     Eigen(String),
+    #[error("stopped by the caller")]
+    Stopped,
 }
 
 /// One undamped normal mode.
@@ -41,6 +49,10 @@ pub struct NormalMode {
     pub shape: Vec<f64>,
     /// Index of the coordinate with the largest |shape| entry.
     pub dominant_coordinate: usize,
+    /// Backward error ‖Kφ − ω²Mφ‖ / ((‖K‖ + |ω²|‖M‖)‖φ‖) (∞-norms), given for modes found
+    /// by the partial (Lanczos) path.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub residual: Option<f64>,
 }
 
 /// All undamped normal modes, ascending ω².
@@ -56,6 +68,32 @@ pub struct NormalModes {
     pub nonproportionality: f64,
     /// True when K has a negative eigenvalue relative to M (statically unstable).
     pub k_indefinite: bool,
+    /// How the partial path found them; `None` for the dense (all-modes) path.
+    pub partial: Option<PartialModesInfo>,
+}
+
+/// How the lowest modes of a large system were found.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct PartialModesInfo {
+    /// `shift-invert-lanczos`: block Lanczos on (K − σM)⁻¹M with full reorthogonalization.
+    pub normal_method: String,
+    /// How the complex modes were found: `normal-mode-projection` (the damped system
+    /// projected onto the normal modes; exact for proportional damping, otherwise as good as
+    /// each pair's `residual` says).
+    pub complex_method: String,
+    /// Modes computed (the lowest), of `dofs`.
+    pub count: usize,
+    pub dofs: usize,
+    /// Shift σ [rad²/s²] of the sparse Cholesky factorization of K − σM (below every ω²).
+    pub shift: f64,
+    /// Dimension of the Krylov basis at convergence.
+    pub krylov_dimension: usize,
+    /// Sparse solves with the factor.
+    pub operator_applications: usize,
+    /// Largest normal-mode residual (backward error) ‖Kφ − ω²Mφ‖ / ((‖K‖ + |ω²|‖M‖)‖φ‖).
+    pub max_normal_residual: f64,
+    /// Largest complex-mode residual ‖(λ²M + λF + K)v‖ / ((|λ|²‖M‖ + |λ|‖F‖ + ‖K‖)‖v‖).
+    pub max_complex_residual: f64,
 }
 
 /// What a complex mode is.
@@ -95,6 +133,15 @@ pub struct ComplexMode {
     /// one phase (up to sign), 1 when v = a + i b with a ⟂ b and |a| = |b|.
     pub complexity: f64,
     pub kind: ModeKind,
+    /// Backward error ‖(λ²M + λF + K)v‖ / ((|λ|²‖M‖ + |λ|‖F‖ + ‖K‖)‖v‖) in the full system
+    /// (∞-norms), given for
+    /// complex modes of the partial path (projected onto the normal modes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub residual: Option<f64>,
+    /// Column of this mode's eigenvector in [`ComplexModes::vectors`].
+    #[serde(skip)]
+    #[schemars(skip)]
+    pub column: usize,
 }
 
 /// The complex eigen-decomposition of the state matrix.
@@ -158,7 +205,27 @@ pub fn normal_modes(sys: &LinearSystem) -> Result<NormalModes, AnalysisError> {
     let scale = omega2.iter().fold(0.0_f64, |a, &v| a.max(v.abs()));
     let zero_tol = OMEGA2_ZERO_REL * scale;
 
-    let modes = (0..n)
+    let modes = mode_list(&omega2, &phi, &modal_damping, zero_tol, None);
+
+    Ok(NormalModes {
+        modes,
+        nonproportionality: nonproportionality(&modal_damping),
+        shapes: phi,
+        modal_damping,
+        k_indefinite: omega2.iter().any(|&v| v < -zero_tol),
+        partial: None,
+    })
+}
+
+/// The mode list from ω², Φ and ΦᵀFΦ (with each mode's residual on the partial path).
+fn mode_list(
+    omega2: &[f64],
+    phi: &DMatrix<f64>,
+    modal_damping: &DMatrix<f64>,
+    zero_tol: f64,
+    residuals: Option<&[f64]>,
+) -> Vec<NormalMode> {
+    (0..omega2.len())
         .map(|j| {
             let w2 = omega2[j];
             let omega = if w2 > zero_tol { w2.sqrt() } else { 0.0 };
@@ -171,10 +238,150 @@ pub fn normal_modes(sys: &LinearSystem) -> Result<NormalModes, AnalysisError> {
                 damping_ratio: (omega > 0.0).then(|| modal_damping[(j, j)] / (2.0 * omega)),
                 dominant_coordinate: argmax_abs(shape.iter().copied()),
                 shape,
+                residual: residuals.map(|r| r[j]),
             }
         })
-        .collect();
+        .collect()
+}
 
+/// The lowest `count` undamped normal modes of a sparse system by shift-invert Lanczos
+/// ([`lanczos`]); ΦᵀFΦ over them. `progress(fraction)` returning `false` stops the search.
+pub fn lowest_normal_modes(
+    sys: &SparseSystem,
+    count: usize,
+    progress: &dyn Fn(f64) -> bool,
+) -> Result<NormalModes, AnalysisError> {
+    let found = lanczos::lowest_modes(&sys.k, &sys.m, count, progress)?;
+    let n = sys.dofs();
+    let phi = found.shapes;
+    let mut f_phi = DMatrix::<f64>::zeros(n, count);
+    for j in 0..count {
+        sys.f
+            .mul_vec(phi.column(j).as_slice(), f_phi.column_mut(j).as_mut_slice());
+    }
+    let modal_damping = phi.tr_mul(&f_phi);
+    // |ω²| counts as zero against the top of the spectrum (max K_ii / M_ii bounds it from
+    // below), as on the dense path against the largest computed ω².
+    let top = sys
+        .k
+        .diagonal()
+        .iter()
+        .zip(sys.m.diagonal())
+        .filter(|(_, mi)| *mi > 0.0)
+        .map(|(ki, mi)| ki.abs() / mi)
+        .chain(found.omega2.iter().map(|v| v.abs()))
+        .fold(0.0, f64::max);
+    let zero_tol = OMEGA2_ZERO_REL * top;
+    let modes = mode_list(
+        &found.omega2,
+        &phi,
+        &modal_damping,
+        zero_tol,
+        Some(&found.residuals),
+    );
+    Ok(NormalModes {
+        modes,
+        nonproportionality: nonproportionality(&modal_damping),
+        shapes: phi,
+        modal_damping,
+        k_indefinite: found.omega2.iter().any(|&v| v < -zero_tol),
+        partial: Some(PartialModesInfo {
+            normal_method: "shift-invert-lanczos".into(),
+            complex_method: "normal-mode-projection".into(),
+            count,
+            dofs: n,
+            shift: found.shift,
+            krylov_dimension: found.krylov_dimension,
+            operator_applications: found.operator_applications,
+            max_normal_residual: found.residuals.iter().fold(0.0, |a, &r| a.max(r)),
+            max_complex_residual: 0.0,
+        }),
+    })
+}
+
+/// The damped system projected onto its computed normal modes: q = Φ u gives
+/// ü + ΦᵀFΦ u̇ + Ω² u = 0 (ΦᵀMΦ = I), a dense 2k-state system with coordinates
+/// `mode1` … `modek`.
+pub fn projected_system(normal: &NormalModes) -> LinearSystem {
+    let k = normal.shapes.ncols();
+    LinearSystem {
+        coordinates: (1..=k).map(|j| format!("mode{j}")).collect(),
+        m: DMatrix::identity(k, k),
+        f: normal.modal_damping.clone(),
+        k: DMatrix::from_diagonal(&DVector::from_iterator(
+            k,
+            normal.modes.iter().map(|m| m.omega_squared),
+        )),
+    }
+}
+
+/// Complex modes of the projected system ([`projected_system`]), each described in the full
+/// system: its displacement part v = Φ z decides the dominant coordinate and the complexity,
+/// and its backward error ‖(λ²M + λF + K)v‖ / ((|λ|²‖M‖ + |λ|‖F‖ + ‖K‖)‖v‖) says how far the
+/// projection is from an eigenpair of the full system (0 to rounding for proportional
+/// damping). `normal.partial.max_complex_residual` is updated. The eigenvectors stay in
+/// modal coordinates (2k × 2k).
+pub fn projected_complex_modes(
+    sys: &SparseSystem,
+    normal: &mut NormalModes,
+    reduced: &LinearSystem,
+) -> Result<ComplexModes, AnalysisError> {
+    let mut complex = complex_modes(reduced)?;
+    let k = reduced.dofs();
+    let n = sys.dofs();
+    let phi = &normal.shapes;
+    let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
+    let mut worst = 0.0f64;
+    let (m_norm, f_norm, k_norm) = (sys.m.norm_inf(), sys.f.norm_inf(), sys.k.norm_inf());
+    for mode in complex.modes.iter_mut() {
+        let z = complex.vectors.column(mode.column);
+        re.iter_mut().for_each(|v| *v = 0.0);
+        im.iter_mut().for_each(|v| *v = 0.0);
+        for j in 0..k {
+            let zj = z[j];
+            for (i, p) in phi.column(j).iter().enumerate() {
+                re[i] += zj.re * p;
+                im[i] += zj.im * p;
+            }
+        }
+        let v: Vec<Complex64> = re
+            .iter()
+            .zip(&im)
+            .map(|(&a, &b)| Complex64::new(a, b))
+            .collect();
+        mode.dominant_coordinate = argmax_abs(v.iter().map(|c| c.norm()));
+        mode.complexity = complexity(&v);
+        let lam = complex.eigenvalues[mode.column];
+        let apply = |a: &crate::sparse::SparseMatrix| -> Vec<Complex64> {
+            let (ar, ai) = (a.times(&re), a.times(&im));
+            ar.into_iter()
+                .zip(ai)
+                .map(|(x, y)| Complex64::new(x, y))
+                .collect()
+        };
+        let (mv, fv, kv) = (apply(&sys.m), apply(&sys.f), apply(&sys.k));
+        let cnorm = |x: &[Complex64]| x.iter().map(|c| c.norm_sqr()).sum::<f64>().sqrt();
+        let r: Vec<Complex64> = (0..n)
+            .map(|i| lam * lam * mv[i] + lam * fv[i] + kv[i])
+            .collect();
+        let scale = (lam.norm_sqr() * m_norm + lam.norm() * f_norm + k_norm) * cnorm(&v);
+        let res = if scale > 0.0 {
+            cnorm(&r) / scale
+        } else {
+            cnorm(&r)
+        };
+        worst = worst.max(res);
+        mode.residual = Some(res);
+    }
+    if let Some(p) = normal.partial.as_mut() {
+        p.max_complex_residual = worst;
+    }
+    Ok(complex)
+}
+
+/// ‖offdiag(C)‖_F / ‖diag(C)‖_F of the modal damping C = ΦᵀFΦ (see [`NormalModes`]).
+fn nonproportionality(modal_damping: &DMatrix<f64>) -> f64 {
+    let n = modal_damping.nrows();
     let (mut diag2, mut off2) = (0.0, 0.0);
     for i in 0..n {
         for j in 0..n {
@@ -186,21 +393,13 @@ pub fn normal_modes(sys: &LinearSystem) -> Result<NormalModes, AnalysisError> {
             }
         }
     }
-    let nonproportionality = if off2 == 0.0 {
+    if off2 == 0.0 {
         0.0
     } else if diag2 == 0.0 {
         f64::INFINITY
     } else {
         (off2 / diag2).sqrt()
-    };
-
-    Ok(NormalModes {
-        modes,
-        shapes: phi,
-        modal_damping,
-        nonproportionality,
-        k_indefinite: omega2.iter().any(|&v| v < -zero_tol),
-    })
+    }
 }
 
 /// The first-order state matrix A = [[0, I], [-M⁻¹K, -M⁻¹F]] (2n × 2n), with M⁻¹K and M⁻¹F
@@ -346,6 +545,8 @@ pub fn complex_modes(sys: &LinearSystem) -> Result<ComplexModes, AnalysisError> 
             dominant_coordinate: argmax_abs(disp.iter().map(|c| c.norm())),
             complexity: complexity(&disp),
             kind,
+            residual: None,
+            column: j,
         });
     }
     modes.sort_by(|x, y| x.frequency_hz.total_cmp(&y.frequency_hz));
