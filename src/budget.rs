@@ -52,6 +52,13 @@ const DENSE_SECONDS_PER_N3: f64 = 4e-9;
 /// classical modal one, the direct method's steps, output) and per sample on their own.
 const SAMPLE_SECONDS_PER_N2: f64 = 6e-9;
 const SAMPLE_SECONDS: f64 = 2e-6;
+/// The partial path (the lowest modes of a large sparse system): seconds per n m² of the
+/// Lanczos orthogonalization, bytes per non-zero (the matrices, the sparse factors of the
+/// shifted K and of the direct method's Newton matrix, with fill), seconds per word a
+/// sample touches.
+const PARTIAL_SECONDS_PER_FLOP: f64 = 2e-9;
+const PARTIAL_BYTES_PER_NNZ: f64 = 400.0;
+const PARTIAL_SAMPLE_SECONDS_PER_WORD: f64 = 1e-8;
 /// The nonlinear model's two integrations, per sample (README: 40.7 ms for 2001).
 const NONLINEAR_SAMPLE_SECONDS: f64 = 2e-5;
 
@@ -60,7 +67,9 @@ const NONLINEAR_SAMPLE_SECONDS: f64 = 2e-5;
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct Estimate {
     /// How the run would be computed: `dense` (every mode, by dense eigen-decomposition
-    /// of the 2n state matrix; memory O(n²), time O(n³)).
+    /// of the 2n state matrix; memory O(n²), time O(n³)) or `partial` (the lowest k modes
+    /// by Lanczos on the sparse matrices and the truncated modal solution; memory
+    /// O(nnz + k n), time O(n m²) for a Krylov basis of m ≈ 8k vectors).
     pub path: String,
     /// Degrees of freedom.
     pub dofs: usize,
@@ -102,17 +111,37 @@ pub fn estimate(request: &RunRequest, limits: &Limits) -> Estimate {
     let samples = request.sampling.count();
     let nf = n as f64;
     let mut per_sample = SAMPLE_SECONDS + SAMPLE_SECONDS_PER_N2 * nf * nf;
-    if request.direct.method == DirectMethod::None {
+    let direct_none = request.direct.method == DirectMethod::None;
+    let (path, analysis_s, memory) = match crate::analysis::modes_plan(request.modes, n) {
+        crate::analysis::ModesPlan::All => (
+            "dense",
+            DENSE_SECONDS_PER_N3 * nf * nf * nf,
+            BASE_BYTES + DENSE_BYTES_PER_N2 * nf * nf,
+        ),
+        crate::analysis::ModesPlan::Lowest(k) => {
+            // The Lanczos basis (m vectors of n) and its orthogonalization, O(n m²); the
+            // sparse matrices and factors, O(nnz); the modes, O(k n). Sampling: the
+            // truncated solution O(k n) and the direct method's sparse steps O(nnz).
+            let m = crate::analysis::lanczos::max_dimension(k, n) as f64;
+            let kf = k as f64;
+            per_sample = SAMPLE_SECONDS
+                + PARTIAL_SAMPLE_SECONDS_PER_WORD * (kf * nf + 10.0 * nnz as f64 + 20.0 * nf);
+            (
+                "partial",
+                PARTIAL_SECONDS_PER_FLOP * nf * m * m,
+                BASE_BYTES + PARTIAL_BYTES_PER_NNZ * nnz as f64 + 8.0 * nf * (m + 4.0 * kf + 64.0),
+            )
+        }
+    };
+    if direct_none {
         per_sample *= 0.5;
     }
     if request.nonlinear.is_some() {
         per_sample += NONLINEAR_SAMPLE_SECONDS;
     }
-    let analysis_s = DENSE_SECONDS_PER_N3 * nf * nf * nf;
     let sampling_s = samples as f64 * per_sample;
-    let memory = BASE_BYTES + DENSE_BYTES_PER_N2 * nf * nf;
     Estimate {
-        path: "dense".into(),
+        path: path.into(),
         dofs: n,
         nonzeros: nnz,
         samples,

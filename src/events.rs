@@ -3,14 +3,14 @@
 //! fails part-way), with `progress` events between them while a stage runs longer than
 //! [`PROGRESS_INTERVAL_S`]. Each event is one JSON object with an `event` tag.
 
-use crate::analysis::{ComplexMode, NormalMode};
+use crate::analysis::{ComplexMode, NormalMode, PartialModesInfo};
 use crate::assembly::{
     Chamber, Derived, GroundSprings, OilProperties, PoseGeometry, StaticReactions,
 };
 use crate::model::matrices::Matrix;
 use crate::model::{DirectSettings, InitialConditions, Sampling};
 use crate::solutions::direct::DirectStats;
-use crate::solutions::exact::ExactMethod;
+use crate::solutions::exact::{ExactMethod, Truncation};
 use schemars::JsonSchema;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -142,8 +142,15 @@ pub struct ModesEvent {
     pub condition_number: f64,
     /// How the exact solution is evaluated.
     pub exact_method: ExactMethod,
-    /// Every eigenvalue has Re λ < 0.
+    /// Every eigenvalue has Re λ < 0 (of the computed modes, on the partial path).
     pub stable: bool,
+    /// The partial path (the lowest modes of a large system): how they were found and
+    /// their largest residuals. Absent when every mode was computed densely.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub partial: Option<PartialModesInfo>,
+    /// What the truncated modal solution leaves out of the initial state (partial path).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truncation: Option<Truncation>,
 }
 
 /// Static equilibrium quantities (excavator); empty for a matrices model.

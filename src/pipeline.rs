@@ -8,7 +8,7 @@ use crate::assembly::{self, Assembled};
 use crate::error::InputError;
 use crate::events::*;
 use crate::model::matrices::Matrix;
-use crate::model::{DirectMethod, InitialConditions, Limits, Model, RunRequest};
+use crate::model::{DirectMethod, InitialConditions, Limits, Model, ModesSelection, RunRequest};
 use crate::report::nonlinear::{NonlinearIndicators, NonlinearSetup};
 use crate::report::{self, Indicators, MachineIndicators};
 use crate::solutions::classical::ClassicalModal;
@@ -240,6 +240,7 @@ pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputEr
             format!("{n} DOFs exceed the limit max_dofs = {}", limits.max_dofs),
         )]));
     }
+    check_modes(request.modes, n)?;
     let y0 = request
         .initial_state(&assembled.system.coordinates)
         .map_err(InputError::Invalid)?;
@@ -262,12 +263,49 @@ pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputEr
     })
 }
 
-/// Dense rows for a small system, non-zeros beyond.
-fn matrix_view(m: &nalgebra::DMatrix<f64>) -> Matrix {
-    if m.nrows() <= DENSE_MATRICES_MAX_DOFS {
-        Matrix::dense(m)
+/// `modes` against the system's size: a count within 1 … n, `"all"` only up to
+/// [`analysis::ALL_MODES_MAX_DOFS`].
+fn check_modes(selection: Option<ModesSelection>, n: usize) -> Result<(), InputError> {
+    let refuse = |pointer: &str, reason: String| {
+        Err(InputError::Invalid(vec![crate::error::Violation::new(
+            pointer, reason,
+        )]))
+    };
+    match selection {
+        Some(ModesSelection::Lowest(c)) if c.count == 0 || c.count > n => refuse(
+            "/modes/count",
+            format!(
+                "must lie in 1 … {n} (the number of coordinates), got {}",
+                c.count
+            ),
+        ),
+        Some(ModesSelection::All(_)) if n > analysis::ALL_MODES_MAX_DOFS => refuse(
+            "/modes",
+            format!(
+                "\"all\" modes are computed densely, up to {} DOFs; this system has {n}: \
+                 ask for {{\"count\": k}}",
+                analysis::ALL_MODES_MAX_DOFS
+            ),
+        ),
+        _ => Ok(()),
+    }
+}
+
+/// Dense rows for a small system, non-zeros beyond: M, F, K.
+fn matrix_views(sys: &crate::system::LinearSystem) -> [Matrix; 3] {
+    if sys.dofs() <= DENSE_MATRICES_MAX_DOFS && sys.has_dense() {
+        [
+            Matrix::dense(&sys.m),
+            Matrix::dense(&sys.f),
+            Matrix::dense(&sys.k),
+        ]
     } else {
-        Matrix::triplets(m)
+        let s = sys.to_sparse();
+        [
+            Matrix::from_sparse(&s.m),
+            Matrix::from_sparse(&s.f),
+            Matrix::from_sparse(&s.k),
+        ]
     }
 }
 
@@ -352,12 +390,13 @@ impl Prepared {
             })
             .map(String::from)
             .collect();
+        let [m, f, k] = matrix_views(sys);
         SystemEvent {
             coordinates: sys.coordinates.clone(),
             units,
-            m: matrix_view(&sys.m),
-            f: matrix_view(&sys.f),
-            k: matrix_view(&sys.k),
+            m,
+            f,
+            k,
             blocks: sys
                 .blocks()
                 .into_iter()
@@ -411,6 +450,8 @@ impl Prepared {
             condition_number: complex.condition_number,
             exact_method: exact.method(),
             stable: is_stable(complex),
+            partial: normal.partial.clone(),
+            truncation: exact.truncation().cloned(),
         }
     }
 
@@ -436,6 +477,9 @@ impl Prepared {
     fn analyse(&self, timings: &mut Timings, stage: &Stage<'_, '_>) -> Result<Analysis, Ended> {
         let sys = &self.assembled.system;
         let n = sys.dofs();
+        if let analysis::ModesPlan::Lowest(count) = analysis::modes_plan(self.request.modes, n) {
+            return self.analyse_partial(count, timings, stage);
+        }
         let (analysis, [normal_s, complex_s, exact_s]) = if n <= DETACHED_ANALYSIS_ABOVE_DOFS {
             analysis_job(sys, &self.y0).map_err(Ended::Failed)?
         } else {
@@ -448,6 +492,51 @@ impl Prepared {
             return Err(Ended::Halted(stage.halted()));
         }
         Ok(analysis)
+    }
+
+    /// The partial path: the lowest `count` modes by Lanczos (the control checked and
+    /// progress reported inside its loop), the complex modes of the system projected onto
+    /// them, the truncated modal solution. O(nnz + k n) memory.
+    fn analyse_partial(
+        &self,
+        count: usize,
+        timings: &mut Timings,
+        stage: &Stage<'_, '_>,
+    ) -> Result<Analysis, Ended> {
+        let sys = &self.assembled.system;
+        let failed = |e: analysis::AnalysisError| match e {
+            analysis::AnalysisError::Stopped => Ended::Halted(stage.halted()),
+            e => Ended::Failed(ErrorEvent {
+                kind: "analysis".into(),
+                detail: e.to_string(),
+                t: None,
+            }),
+        };
+        let sparse = sys.to_sparse();
+        let clock = Instant::now();
+        let mut normal = analysis::lowest_normal_modes(&sparse, count, &|f| stage.tick(0.9 * f))
+            .map_err(failed)?;
+        timings.normal_modes_s = clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
+        let reduced = analysis::projected_system(&normal);
+        let complex =
+            analysis::projected_complex_modes(&sparse, &mut normal, &reduced).map_err(failed)?;
+        timings.complex_modes_s = clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
+        let exact = ExactSolution::truncated(
+            &sparse,
+            &normal,
+            &reduced,
+            &complex,
+            &self.y0,
+            MAX_EIGENVECTOR_CONDITION,
+        )
+        .map_err(|e| Ended::Failed(solve_error_event(&e)))?;
+        timings.exact_setup_s = clock.elapsed().as_secs_f64();
+        if !stage.tick(1.0) {
+            return Err(Ended::Halted(stage.halted()));
+        }
+        Ok((normal, complex, exact))
     }
 
     /// [`analysis_job`] on its own thread, the control checked every [`ANALYSIS_POLL`];

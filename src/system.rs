@@ -4,6 +4,11 @@
 
 use crate::sparse::SparseMatrix;
 use nalgebra::DMatrix;
+use std::borrow::Cow;
+
+/// Largest system whose M, F, K are also held densely: every mode can then be computed
+/// (`"all"`). Above, only their non-zeros exist (memory O(nnz)).
+pub const DENSE_COPY_MAX_DOFS: usize = 2000;
 
 /// M, F and K by their non-zeros: what the large-n path (partial modes, truncated modal
 /// solution, sparse direct methods) works on, in O(nnz) memory.
@@ -31,6 +36,9 @@ pub struct LinearSystem {
     pub f: DMatrix<f64>,
     /// Stiffness matrix K (may be indefinite: a statically unstable pose).
     pub k: DMatrix<f64>,
+    /// The non-zeros of a system held sparse only (more than [`DENSE_COPY_MAX_DOFS`]
+    /// coordinates): `m`, `f` and `k` are then empty (0 × 0). `None` for a dense system.
+    pub sparse: Option<SparseSystem>,
 }
 
 impl LinearSystem {
@@ -39,12 +47,59 @@ impl LinearSystem {
         self.coordinates.len()
     }
 
-    /// The non-zeros of M, F and K.
-    pub fn sparse(&self) -> SparseSystem {
-        SparseSystem {
-            m: SparseMatrix::from_dense(&self.m),
-            f: SparseMatrix::from_dense(&self.f),
-            k: SparseMatrix::from_dense(&self.k),
+    /// A dense system.
+    pub fn dense(
+        coordinates: Vec<String>,
+        m: DMatrix<f64>,
+        f: DMatrix<f64>,
+        k: DMatrix<f64>,
+    ) -> LinearSystem {
+        LinearSystem {
+            coordinates,
+            m,
+            f,
+            k,
+            sparse: None,
+        }
+    }
+
+    /// A system from its non-zeros: dense copies too up to [`DENSE_COPY_MAX_DOFS`]
+    /// coordinates, the non-zeros only above.
+    pub fn from_sparse(coordinates: Vec<String>, sparse: SparseSystem) -> LinearSystem {
+        if sparse.dofs() <= DENSE_COPY_MAX_DOFS {
+            LinearSystem::dense(
+                coordinates,
+                sparse.m.to_dense(),
+                sparse.f.to_dense(),
+                sparse.k.to_dense(),
+            )
+        } else {
+            let empty = || DMatrix::zeros(0, 0);
+            LinearSystem {
+                coordinates,
+                m: empty(),
+                f: empty(),
+                k: empty(),
+                sparse: Some(sparse),
+            }
+        }
+    }
+
+    /// Whether `m`, `f`, `k` hold the dense matrices (false above [`DENSE_COPY_MAX_DOFS`]).
+    pub fn has_dense(&self) -> bool {
+        self.sparse.is_none()
+    }
+
+    /// The non-zeros of M, F and K (borrowed for a sparse system, built from the dense
+    /// matrices otherwise).
+    pub fn to_sparse(&self) -> Cow<'_, SparseSystem> {
+        match &self.sparse {
+            Some(s) => Cow::Borrowed(s),
+            None => Cow::Owned(SparseSystem {
+                m: SparseMatrix::from_dense(&self.m),
+                f: SparseMatrix::from_dense(&self.f),
+                k: SparseMatrix::from_dense(&self.k),
+            }),
         }
     }
 
@@ -57,6 +112,7 @@ impl LinearSystem {
     /// the union of their sparsity patterns). For the excavator: {theta2} and the rest.
     pub fn blocks(&self) -> Vec<Vec<usize>> {
         let n = self.dofs();
+        let sparse = self.to_sparse();
         let mut parent: Vec<usize> = (0..n).collect();
         fn find(p: &mut [usize], i: usize) -> usize {
             let mut r = i;
@@ -71,29 +127,27 @@ impl LinearSystem {
             }
             r
         }
-        for i in 0..n {
-            for j in 0..n {
-                if i != j
-                    && (self.m[(i, j)] != 0.0 || self.f[(i, j)] != 0.0 || self.k[(i, j)] != 0.0)
-                {
-                    let (a, b) = (find(&mut parent, i), find(&mut parent, j));
-                    if a != b {
-                        parent[a] = b;
-                    }
-                }
+        let couplings = sparse
+            .m
+            .off_diagonal_entries()
+            .chain(sparse.f.off_diagonal_entries())
+            .chain(sparse.k.off_diagonal_entries());
+        for (i, j) in couplings {
+            let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+            if a != b {
+                parent[a] = b;
             }
         }
+        // Groups in order of their first coordinate (a map from root to group: O(n)).
+        let mut group_of_root: Vec<usize> = vec![usize::MAX; n];
         let mut groups: Vec<Vec<usize>> = Vec::new();
-        let mut root_of_group: Vec<usize> = Vec::new();
         for i in 0..n {
             let r = find(&mut parent, i);
-            match root_of_group.iter().position(|&g| g == r) {
-                Some(g) => groups[g].push(i),
-                None => {
-                    root_of_group.push(r);
-                    groups.push(vec![i]);
-                }
+            if group_of_root[r] == usize::MAX {
+                group_of_root[r] = groups.len();
+                groups.push(Vec::new());
             }
+            groups[group_of_root[r]].push(i);
         }
         groups
     }

@@ -34,6 +34,7 @@ fn chain(n: usize, ground: bool, seed: f64) -> LinearSystem {
         k[(0, 0)] += 3.0e5;
     }
     LinearSystem {
+        sparse: None,
         coordinates: (0..n).map(|i| format!("x{i}")).collect(),
         m,
         f,
@@ -52,6 +53,7 @@ fn twin(a: &LinearSystem, eps: f64) -> LinearSystem {
         out
     };
     LinearSystem {
+        sparse: None,
         coordinates: (0..2 * n).map(|i| format!("y{i}")).collect(),
         m: block(&a.m, 1.0),
         f: block(&a.f, 1.0),
@@ -60,7 +62,7 @@ fn twin(a: &LinearSystem, eps: f64) -> LinearSystem {
 }
 
 fn partial(sys: &LinearSystem, count: usize) -> NormalModes {
-    analysis::lowest_normal_modes(&sys.sparse(), count, &|_| true).expect("Lanczos converges")
+    analysis::lowest_normal_modes(&sys.to_sparse(), count, &|_| true).expect("Lanczos converges")
 }
 
 /// Frequencies within `tol` relative (absolute against the largest when ω² ≈ 0), and the
@@ -118,7 +120,7 @@ fn assert_match(sys: &LinearSystem, count: usize, tol: f64) {
         }
         if end - start == 1 {
             // A simple mode: the same shape, with the same sign convention.
-            let d = (&part.shapes.column(start) - dense.shapes.column(start)).amax();
+            let d = (part.shapes.column(start) - dense.shapes.column(start)).amax();
             let scale = dense.shapes.column(start).amax();
             assert!(d <= 1e-6 * scale, "mode {start}: shape differs by {d:e}");
         }
@@ -151,6 +153,7 @@ fn repeated_eigenvalues_are_all_found() {
         m[(i, i)] = 1.0 + (i % 2) as f64 * 0.0;
     }
     let sys = LinearSystem {
+        sparse: None,
         coordinates: (0..n).map(|i| format!("z{i}")).collect(),
         f: DMatrix::identity(n, n) * 0.1,
         m,
@@ -209,7 +212,7 @@ fn projected_complex_modes_of_proportional_damping_are_exact() {
     // F = αM + βK: the projection onto the normal modes is exact, residuals at rounding.
     let mut sys = chain(200, true, 0.2);
     sys.f = &sys.m * 0.5 + &sys.k * 1e-4;
-    let sparse = sys.sparse();
+    let sparse = sys.to_sparse();
     let mut normal = analysis::lowest_normal_modes(&sparse, 12, &|_| true).unwrap();
     let reduced = analysis::projected_system(&normal);
     let complex = analysis::projected_complex_modes(&sparse, &mut normal, &reduced).unwrap();
@@ -231,7 +234,7 @@ fn projected_complex_modes_of_proportional_damping_are_exact() {
     assert!(info.max_complex_residual < 1e-10);
     // Non-proportional damping: the residuals say how far the projection is.
     let sys = chain(200, true, 0.2);
-    let sparse = sys.sparse();
+    let sparse = sys.to_sparse();
     let mut normal = analysis::lowest_normal_modes(&sparse, 12, &|_| true).unwrap();
     let reduced = analysis::projected_system(&normal);
     let complex = analysis::projected_complex_modes(&sparse, &mut normal, &reduced).unwrap();
@@ -242,7 +245,7 @@ fn projected_complex_modes_of_proportional_damping_are_exact() {
 fn the_progress_hook_stops_the_search() {
     let sys = chain(400, true, 0.0);
     let calls = std::cell::Cell::new(0usize);
-    let r = analysis::lowest_normal_modes(&sys.sparse(), 30, &|f| {
+    let r = analysis::lowest_normal_modes(&sys.to_sparse(), 30, &|f| {
         assert!((0.0..=1.0).contains(&f), "fraction {f}");
         calls.set(calls.get() + 1);
         calls.get() < 5

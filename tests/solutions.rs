@@ -22,6 +22,7 @@ const MAX_CONDITION: f64 = 1e4;
 fn system(m: &[f64], f: &[f64], k: &[f64]) -> LinearSystem {
     let n = (m.len() as f64).sqrt() as usize;
     LinearSystem {
+        sparse: None,
         coordinates: (0..n).map(|i| format!("q{i}")).collect(),
         m: DMatrix::from_row_slice(n, n, m),
         f: DMatrix::from_row_slice(n, n, f),
@@ -712,6 +713,7 @@ fn chain(n: usize) -> LinearSystem {
         }
     }
     LinearSystem {
+        sparse: None,
         coordinates: (0..n).map(|i| format!("q{i}")).collect(),
         m,
         f,

@@ -123,7 +123,9 @@ fn chain(n: usize, t_end: f64) -> Value {
                   "M": triplets(m), "F": triplets(f), "K": triplets(k)},
         "initial": {"velocity": {format!("x{}", n / 2): 1.0}},
         "sampling": {"t_end_s": t_end, "interval_s": 0.005},
-        "direct": {"method": "bdf", "rtol": 1e-9, "atol": 1e-12}
+        "direct": {"method": "bdf", "rtol": 1e-9, "atol": 1e-12},
+        // Every mode (the default above 200 DOF is the lowest 50): the exact reference.
+        "modes": "all"
     })
 }
 

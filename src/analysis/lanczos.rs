@@ -261,19 +261,22 @@ fn orthonormalize(
         m.mul_vec(w, mw);
     }
     let norm = dot(w, mw).max(0.0).sqrt();
-    if !(norm > 1e-10 * norm0) || !norm.is_finite() {
+    if norm.is_nan() || norm <= 1e-10 * norm0 || !norm.is_finite() {
         return (false, coeffs, norm);
     }
     w.iter_mut().for_each(|v| *v /= norm);
     (true, coeffs, norm)
 }
 
+/// ω² ascending, the mass-normalized shapes (columns), each pair's backward error.
+type RitzPairs = (Vec<f64>, DMatrix<f64>, Vec<f64>);
+
 /// Rayleigh-Ritz on span(X) with K and M: ω² ascending, mass-normalized shapes, residuals.
 fn rayleigh_ritz(
     k: &SparseMatrix,
     m: &SparseMatrix,
     x: &DMatrix<f64>,
-) -> Result<(Vec<f64>, DMatrix<f64>, Vec<f64>), AnalysisError> {
+) -> Result<RitzPairs, AnalysisError> {
     let (n, c) = x.shape();
     let mut kx = DMatrix::<f64>::zeros(n, c);
     let mut mx = DMatrix::<f64>::zeros(n, c);

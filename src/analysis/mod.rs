@@ -23,6 +23,38 @@ use num_complex::Complex64;
 use schemars::JsonSchema;
 use serde::Serialize;
 
+/// Up to this many DOFs a run computes every mode densely by default; above, the lowest
+/// [`DEFAULT_PARTIAL_MODES`] by Lanczos.
+pub const DENSE_MODES_MAX_DOFS: usize = 200;
+
+/// Modes of the partial path when the request does not say.
+pub const DEFAULT_PARTIAL_MODES: usize = 50;
+
+/// Largest system for which `"all"` modes may be asked: the dense decomposition of the
+/// 2n × 2n state matrix costs O(n³) time and O(n²) memory (26 s and 1.35 GB at 2000 DOF).
+pub const ALL_MODES_MAX_DOFS: usize = crate::system::DENSE_COPY_MAX_DOFS;
+
+/// Which modes a run computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModesPlan {
+    /// Every mode, densely; the exact solution superposes all of them.
+    All,
+    /// The lowest k by Lanczos; the exact solution is the truncated modal one.
+    Lowest(usize),
+}
+
+/// The plan for a request's `modes` and n DOFs (the count is checked against n before).
+pub fn modes_plan(selection: Option<crate::model::ModesSelection>, n: usize) -> ModesPlan {
+    use crate::model::ModesSelection;
+    match selection {
+        Some(ModesSelection::All(_)) => ModesPlan::All,
+        Some(ModesSelection::Lowest(c)) if c.count >= n => ModesPlan::All,
+        Some(ModesSelection::Lowest(c)) => ModesPlan::Lowest(c.count),
+        None if n <= DENSE_MODES_MAX_DOFS => ModesPlan::All,
+        None => ModesPlan::Lowest(DEFAULT_PARTIAL_MODES.min(n)),
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AnalysisError {
     #[error("M is not positive definite")]
@@ -164,6 +196,9 @@ pub struct ComplexModes {
 /// eigen-solver's absolute error is a few ε·‖L⁻¹KL⁻ᵀ‖, so smaller values are noise.
 const OMEGA2_ZERO_REL: f64 = 1e-12;
 
+/// The same on the partial path (see [`lowest_normal_modes`]): 50 ε.
+const PARTIAL_OMEGA2_ZERO_REL: f64 = 50.0 * f64::EPSILON;
+
 /// Undamped normal modes: K φ = ω² M φ by Cholesky reduction (faer: blocked and parallel,
 /// a fraction of a second at n = 2000).
 pub fn normal_modes(sys: &LinearSystem) -> Result<NormalModes, AnalysisError> {
@@ -261,7 +296,9 @@ pub fn lowest_normal_modes(
     }
     let modal_damping = phi.tr_mul(&f_phi);
     // |ω²| counts as zero against the top of the spectrum (max K_ii / M_ii bounds it from
-    // below), as on the dense path against the largest computed ω².
+    // below). The Rayleigh quotients of the Lanczos vectors carry an absolute error of a few
+    // ε·λ_max, far below the dense solver's: [`PARTIAL_OMEGA2_ZERO_REL`] keeps the lowest
+    // bending modes of a stiff finite-element model (cond K ≈ 10¹⁴) from being called zero.
     let top = sys
         .k
         .diagonal()
@@ -271,7 +308,7 @@ pub fn lowest_normal_modes(
         .map(|(ki, mi)| ki.abs() / mi)
         .chain(found.omega2.iter().map(|v| v.abs()))
         .fold(0.0, f64::max);
-    let zero_tol = OMEGA2_ZERO_REL * top;
+    let zero_tol = PARTIAL_OMEGA2_ZERO_REL * top;
     let modes = mode_list(
         &found.omega2,
         &phi,
@@ -305,6 +342,7 @@ pub fn lowest_normal_modes(
 pub fn projected_system(normal: &NormalModes) -> LinearSystem {
     let k = normal.shapes.ncols();
     LinearSystem {
+        sparse: None,
         coordinates: (1..=k).map(|j| format!("mode{j}")).collect(),
         m: DMatrix::identity(k, k),
         f: normal.modal_damping.clone(),

@@ -643,6 +643,7 @@ pub fn assemble(
         coordinates.push(X1.to_string());
     }
     let system = LinearSystem {
+        sparse: None,
         coordinates,
         m,
         f,

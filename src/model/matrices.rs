@@ -1,7 +1,8 @@
 //! The `matrices` model: any linear second-order system M·q̈ + F·q̇ + K·q = 0.
 
 use crate::error::{Checker, Violation};
-use crate::system::LinearSystem;
+use crate::sparse::SparseMatrix;
+use crate::system::{LinearSystem, SparseSystem, DENSE_COPY_MAX_DOFS};
 use nalgebra::DMatrix;
 use schemars::JsonSchema;
 use serde::{Deserialize, Deserializer, Serialize};
@@ -99,6 +100,66 @@ impl Matrix {
         Matrix::Triplets(t)
     }
 
+    /// The non-zeros of a sparse matrix by rows.
+    pub fn from_sparse(m: &SparseMatrix) -> Matrix {
+        let entries = m.entries_by_row();
+        Matrix::Triplets(Triplets {
+            rows: entries.iter().map(|e| e.0).collect(),
+            cols: entries.iter().map(|e| e.1).collect(),
+            values: entries.iter().map(|e| e.2).collect(),
+        })
+    }
+
+    /// Check the shape against n and build the matrix by its non-zeros (large systems: no
+    /// n × n array); violations under `p`.
+    fn build_sparse(&self, p: &str, n: usize, c: &mut Checker) -> Option<SparseMatrix> {
+        match self {
+            // A dense request of this size is checked as dense rows, then kept sparse.
+            Matrix::Dense(_) => self.build(p, n, c).map(|m| SparseMatrix::from_dense(&m)),
+            Matrix::Triplets(t) => {
+                let len = t.values.len();
+                let mut ok = true;
+                for (key, got) in [("rows", t.rows.len()), ("cols", t.cols.len())] {
+                    if got != len {
+                        c.push(
+                            format!("{p}/{key}"),
+                            format!("must have as many entries as values ({len}), got {got}"),
+                        );
+                        ok = false;
+                    }
+                }
+                if !ok {
+                    return None;
+                }
+                for k in 0..len {
+                    let (i, j, v) = (t.rows[k], t.cols[k], t.values[k]);
+                    ok &= c.finite(&format!("{p}/values/{k}"), v);
+                    for (key, idx) in [("rows", i), ("cols", j)] {
+                        if idx >= n {
+                            c.push(
+                                format!("{p}/{key}/{k}"),
+                                format!(
+                                    "index {idx} is out of range: {n} coordinates, 0 … {}",
+                                    n - 1
+                                ),
+                            );
+                            ok = false;
+                        }
+                    }
+                    if c.violations.len() >= MAX_REPORTED {
+                        return None;
+                    }
+                }
+                ok.then(|| {
+                    SparseMatrix::from_triplets(
+                        n,
+                        (0..len).map(|k| (t.rows[k], t.cols[k], t.values[k])),
+                    )
+                })
+            }
+        }
+    }
+
     /// Check the shape against n and build the matrix; violations under `p`.
     fn build(&self, p: &str, n: usize, c: &mut Checker) -> Option<DMatrix<f64>> {
         match self {
@@ -174,6 +235,70 @@ impl Matrix {
     }
 }
 
+impl MatricesModel {
+    /// The large-system path of [`MatricesModel::to_system`]: M, F, K by their non-zeros
+    /// only, checked without any n × n array (symmetry entry by entry, definiteness by a
+    /// sparse Cholesky factorization, the size and condition of M from its diagonal: κ(M) ≥
+    /// max Mᵢᵢ / min Mᵢᵢ).
+    fn to_sparse_system(
+        &self,
+        at: &str,
+        n: usize,
+        mut c: Checker,
+    ) -> Result<LinearSystem, Vec<Violation>> {
+        let m = self.m.build_sparse(&format!("{at}/M"), n, &mut c);
+        let f = self.f.build_sparse(&format!("{at}/F"), n, &mut c);
+        let k = self.k.build_sparse(&format!("{at}/K"), n, &mut c);
+        let (Some(m), Some(f), Some(k)) = (m, f, k) else {
+            return Err(c.violations);
+        };
+        if !c.is_empty() {
+            return Err(c.violations);
+        }
+        let scale = m.amax().max(f64::MIN_POSITIVE);
+        for (i, j, a, b) in m.asymmetries(1e-12 * scale, MAX_REPORTED) {
+            c.push(
+                format!("{at}/M/{i}/{j}"),
+                format!("M must be symmetric: M[{i}][{j}] = {a} but M[{j}][{i}] = {b}"),
+            );
+        }
+        if c.is_empty() {
+            let diag = m.diagonal();
+            let (lo, hi) = diag.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &d| {
+                (lo.min(d), hi.max(d))
+            });
+            if m.as_faer().sp_cholesky(faer::Side::Lower).is_err() || lo <= 0.0 {
+                c.push(
+                    format!("{at}/M"),
+                    "M must be positive definite (its sparse Cholesky factorization breaks down)",
+                );
+            } else if lo < MIN_MASS_PIVOT {
+                c.push(
+                    format!("{at}/M"),
+                    format!(
+                        "M is too small to be a mass matrix: its smallest diagonal entry is \
+                         {lo:.3e}, below {MIN_MASS_PIVOT:e} (SI units)"
+                    ),
+                );
+            } else if hi / lo > MAX_MASS_CONDITION {
+                c.push(
+                    format!("{at}/M"),
+                    format!(
+                        "M is too close to singular: its condition number is at least {:.3e}, \
+                         above {MAX_MASS_CONDITION:e}",
+                        hi / lo
+                    ),
+                );
+            }
+        }
+        c.into_result()?;
+        Ok(LinearSystem::from_sparse(
+            self.coordinates.clone(),
+            SparseSystem { m, f, k },
+        ))
+    }
+}
+
 /// Largest accepted condition number of M (as for the excavator's): beyond, fewer than
 /// four significant digits survive M⁻¹.
 const MAX_MASS_CONDITION: f64 = 1e12;
@@ -216,6 +341,9 @@ impl MatricesModel {
                     format!("duplicate coordinate name {name:?}"),
                 );
             }
+        }
+        if n > DENSE_COPY_MAX_DOFS {
+            return self.to_sparse_system(at, n, c);
         }
         let m = self.m.build(&format!("{at}/M"), n, &mut c);
         let f = self.f.build(&format!("{at}/F"), n, &mut c);
@@ -292,6 +420,7 @@ impl MatricesModel {
         }
         c.into_result()?;
         Ok(LinearSystem {
+            sparse: None,
             coordinates: self.coordinates.clone(),
             m,
             f,

@@ -16,7 +16,8 @@ pub use excavator::ExcavatorModel;
 pub use matrices::MatricesModel;
 pub use nonlinear::NonlinearSettings;
 pub use request::{
-    Criteria, DirectMethod, DirectSettings, InitialConditions, Limits, RunRequest, Sampling,
+    AllModes, Criteria, DirectMethod, DirectSettings, InitialConditions, Limits, ModeCount,
+    ModesSelection, RunRequest, Sampling,
 };
 
 use schemars::JsonSchema;

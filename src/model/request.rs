@@ -33,11 +33,66 @@ pub struct RunRequest {
     /// Acceptance criteria for CI jobs: the summary carries a verdict for each one given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub criteria: Option<Criteria>,
+    /// Which undamped modes to compute: `"all"` (every mode, dense; up to 2000 DOF) or
+    /// `{"count": k}` (the lowest k by shift-invert Lanczos on the sparse matrices; the
+    /// exact solution is then the truncated modal solution on them, docs/model.md §7).
+    /// Default: all modes up to 200 DOF, the lowest 50 above.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub modes: Option<ModesSelection>,
     /// Integrate the nonlinear excavator model too (unilateral ground contact, rocking and
     /// tipping, chamber pressures with relief and cavitation; docs/model.md §10): `{}` for the
     /// defaults. Excavator models only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nonlinear: Option<super::NonlinearSettings>,
+}
+
+/// Which normal modes a run computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(untagged)]
+pub enum ModesSelection {
+    /// `"all"`: every mode (the dense eigen-decomposition).
+    All(AllModes),
+    /// The lowest `count` modes.
+    Lowest(ModeCount),
+}
+
+/// The keyword `"all"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum AllModes {
+    All,
+}
+
+/// The lowest `count` modes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ModeCount {
+    /// How many of the lowest modes, at least 1 and at most the number of coordinates.
+    #[schemars(range(min = 1))]
+    pub count: usize,
+}
+
+/// By the JSON type: a string is the keyword, an object the count (an untagged derive
+/// would say only "did not match any variant", losing the pointer).
+impl<'de> Deserialize<'de> for ModesSelection {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::value::{MapAccessDeserializer, StrDeserializer};
+        use serde::de::{MapAccess, Visitor};
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = ModesSelection;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("\"all\" or an object {\"count\": k}")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<ModesSelection, E> {
+                AllModes::deserialize(StrDeserializer::<E>::new(v)).map(ModesSelection::All)
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<ModesSelection, A::Error> {
+                ModeCount::deserialize(MapAccessDeserializer::new(map)).map(ModesSelection::Lowest)
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 fn default_threshold() -> f64 {
@@ -241,7 +296,7 @@ impl Default for Limits {
         Limits {
             max_body_bytes: 1 << 20,
             max_samples: 2_000_000,
-            max_dofs: 2_000,
+            max_dofs: 20_000,
             max_t_end_s: 3_600.0,
             min_interval_s: 1e-6,
             max_steps: 1_000_000,

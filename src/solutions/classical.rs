@@ -63,11 +63,17 @@ impl ClassicalModal {
     pub fn new(sys: &LinearSystem, modes: &NormalModes, y0: &[f64]) -> ClassicalModal {
         let n = sys.dofs();
         let get = |i: usize| y0.get(i).copied().unwrap_or(0.0);
-        let q0 = nalgebra::DVector::from_fn(n, |i, _| get(i));
-        let v0 = nalgebra::DVector::from_fn(n, |i, _| get(n + i));
-        // Φᵀ (M q): two matrix-vector products, not the n³ product ΦᵀM.
-        let u0 = modes.shapes.tr_mul(&(&sys.m * q0));
-        let ud0 = modes.shapes.tr_mul(&(&sys.m * v0));
+        let q0: Vec<f64> = (0..n).map(get).collect();
+        let v0: Vec<f64> = (0..n).map(|i| get(n + i)).collect();
+        // Φᵀ (M q): two sparse matrix-vector products, not the n³ product ΦᵀM.
+        let sparse = sys.to_sparse();
+        let m = &sparse.m;
+        let u0 = modes
+            .shapes
+            .tr_mul(&nalgebra::DVector::from_vec(m.times(&q0)));
+        let ud0 = modes
+            .shapes
+            .tr_mul(&nalgebra::DVector::from_vec(m.times(&v0)));
         let nm = modes.shapes.ncols();
         let oscillators = (0..nm)
             .map(|j| {

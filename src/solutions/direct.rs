@@ -12,6 +12,7 @@
 mod adaptive;
 mod first_order;
 mod generalized_alpha;
+mod sparse_equations;
 
 use super::SolveError;
 use crate::model::{DirectMethod, DirectSettings, Sampling};
@@ -83,7 +84,19 @@ fn check_inputs(sys: &LinearSystem, y0: &[f64], sampling: &Sampling) -> Result<(
     if n == 0 {
         return Err(SolveError::Setup("the system has no coordinates".into()));
     }
+    let sparse = sys.to_sparse();
+    for (name, s) in [("M", &sparse.m), ("F", &sparse.f), ("K", &sparse.k)] {
+        if s.n() != n {
+            return Err(SolveError::Setup(format!(
+                "{name} is {0}×{0}, expected {n}×{n}",
+                s.n()
+            )));
+        }
+    }
     for (name, m) in [("M", &sys.m), ("F", &sys.f), ("K", &sys.k)] {
+        if !sys.has_dense() {
+            break;
+        }
         if m.nrows() != n || m.ncols() != n {
             return Err(SolveError::Setup(format!(
                 "{name} is {}×{}, expected {n}×{n}",

@@ -3,8 +3,9 @@
 //! checked against, so both evaluations are exact up to rounding: no time stepping error.
 
 use super::SolveError;
-use crate::analysis::{self, ComplexModes};
-use crate::system::LinearSystem;
+use crate::analysis::{self, ComplexModes, NormalModes};
+use crate::sparse::dot;
+use crate::system::{LinearSystem, SparseSystem};
 use faer::linalg::solvers::Solve;
 use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
@@ -19,6 +20,22 @@ pub enum ExactMethod {
     ComplexModes,
     /// Matrix exponential e^{A t} (eigenvector basis ill-conditioned).
     MatrixExponential,
+    /// The truncated modal solution: the system projected onto its lowest k normal modes,
+    /// solved exactly there, q = Φ u (large systems; `truncation` says what it leaves out).
+    TruncatedModal,
+}
+
+/// What the truncated modal solution leaves out of the initial state.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct Truncation {
+    /// Normal modes superposed, of `dofs`.
+    pub modes: usize,
+    pub dofs: usize,
+    /// ‖q(0) − Φ Φᵀ M q(0)‖_M / ‖q(0)‖_M: the part of the initial displacement the modes
+    /// cannot represent (0 when q(0) = 0).
+    pub displacement_residual: f64,
+    /// The same for the initial velocity q̇(0).
+    pub velocity_residual: f64,
 }
 
 /// Modal superposition: the coordinates c = V⁻¹ y0 of the initial state in the eigenbasis.
@@ -62,6 +79,15 @@ struct Exponential {
 enum Evaluation {
     Modal(Modal),
     Exponential(Exponential),
+    Truncated(Box<Truncated>),
+}
+
+/// The exact solution of the projected system z = [u, u̇] (2k states), mapped back by Φ.
+struct Truncated {
+    shapes: DMatrix<f64>,
+    reduced: ExactSolution,
+    z: Vec<f64>,
+    truncation: Truncation,
 }
 
 /// The exact response of the homogeneous system from y0 = [q(0), q̇(0)].
@@ -131,10 +157,79 @@ impl ExactSolution {
         })
     }
 
+    /// The truncated modal solution of a large system on its computed normal modes
+    /// (`normal.shapes`, ΦᵀMΦ = I): u(0) = ΦᵀM q(0), u̇(0) = ΦᵀM q̇(0), the projected system
+    /// `reduced` (see `analysis::projected_system`) solved exactly from there, q = Φ u,
+    /// q̇ = Φ u̇. O(k n) memory, O(k n) per sample.
+    pub fn truncated(
+        sys: &SparseSystem,
+        normal: &NormalModes,
+        reduced: &LinearSystem,
+        reduced_modes: &ComplexModes,
+        y0: &[f64],
+        max_condition: f64,
+    ) -> Result<ExactSolution, SolveError> {
+        let n = sys.dofs();
+        let phi = &normal.shapes;
+        let k = phi.ncols();
+        if y0.len() != 2 * n || phi.nrows() != n || reduced.dofs() != k {
+            return Err(SolveError::Setup(
+                "the modes do not belong to this system".into(),
+            ));
+        }
+        if y0.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::Setup("the initial state is not finite".into()));
+        }
+        // Project one half of y0 (displacement or velocity): coordinates and residual.
+        let project = |x: &[f64]| -> (Vec<f64>, f64) {
+            let mx = sys.m.times(x);
+            let u: Vec<f64> = (0..k).map(|j| dot(phi.column(j).as_slice(), &mx)).collect();
+            let norm2 = dot(x, &mx);
+            if norm2 <= 0.0 {
+                return (u, 0.0);
+            }
+            let mut r = x.to_vec();
+            for (j, &uj) in u.iter().enumerate() {
+                r.iter_mut()
+                    .zip(phi.column(j).iter())
+                    .for_each(|(ri, p)| *ri -= uj * p);
+            }
+            let res2 = dot(&r, &sys.m.times(&r)).max(0.0);
+            (u, (res2 / norm2).sqrt())
+        };
+        let (u0, displacement_residual) = project(&y0[..n]);
+        let (v0, velocity_residual) = project(&y0[n..]);
+        let z0: Vec<f64> = u0.into_iter().chain(v0).collect();
+        let inner = ExactSolution::new(reduced, reduced_modes, &z0, max_condition)?;
+        Ok(ExactSolution {
+            eval: Evaluation::Truncated(Box::new(Truncated {
+                shapes: phi.clone(),
+                reduced: inner,
+                z: vec![0.0; 2 * k],
+                truncation: Truncation {
+                    modes: k,
+                    dofs: n,
+                    displacement_residual,
+                    velocity_residual,
+                },
+            })),
+            y0: y0.to_vec(),
+        })
+    }
+
     pub fn method(&self) -> ExactMethod {
         match self.eval {
             Evaluation::Modal(_) => ExactMethod::ComplexModes,
             Evaluation::Exponential(_) => ExactMethod::MatrixExponential,
+            Evaluation::Truncated(_) => ExactMethod::TruncatedModal,
+        }
+    }
+
+    /// What a truncated modal solution leaves out (`None` for the full solutions).
+    pub fn truncation(&self) -> Option<&Truncation> {
+        match &self.eval {
+            Evaluation::Truncated(t) => Some(&t.truncation),
+            _ => None,
         }
     }
 
@@ -144,13 +239,15 @@ impl ExactSolution {
     /// # Panics
     /// When `out` does not have 2n entries (a programming error, not user input).
     pub fn state_at(&mut self, t: f64, out: &mut [f64]) {
-        if t == 0.0 {
+        // The truncated solution starts from the projection of y0, not y0 itself.
+        if t == 0.0 && !matches!(self.eval, Evaluation::Truncated(_)) {
             out.copy_from_slice(&self.y0);
             return;
         }
         match &mut self.eval {
             Evaluation::Modal(m) => m.state_at(t, out),
             Evaluation::Exponential(e) => e.state_at(t, out),
+            Evaluation::Truncated(tr) => tr.state_at(t, out),
         }
     }
 }
@@ -248,6 +345,28 @@ impl Modal {
             for (o, v) in out.iter_mut().zip(col.iter()) {
                 // Re(v e) without forming the complex product.
                 *o += v.re * e.re - v.im * e.im;
+            }
+        }
+    }
+}
+
+impl Truncated {
+    fn state_at(&mut self, t: f64, out: &mut [f64]) {
+        let k = self.shapes.ncols();
+        let n = self.shapes.nrows();
+        assert_eq!(out.len(), 2 * n, "state length");
+        self.reduced.state_at(t, &mut self.z);
+        out.iter_mut().for_each(|v| *v = 0.0);
+        let (q, v) = out.split_at_mut(n);
+        for j in 0..k {
+            let (uj, vj) = (self.z[j], self.z[k + j]);
+            for ((qi, vi), p) in q
+                .iter_mut()
+                .zip(v.iter_mut())
+                .zip(self.shapes.column(j).iter())
+            {
+                *qi += uj * p;
+                *vi += vj * p;
             }
         }
     }

@@ -42,6 +42,7 @@ pub fn chain6() -> LinearSystem {
         }
     }
     LinearSystem {
+        sparse: None,
         coordinates: (0..n).map(|i| format!("theta{i}")).collect(),
         m,
         f,

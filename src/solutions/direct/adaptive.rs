@@ -2,15 +2,18 @@
 //! mass-matrix form, streaming the samples as the integrator passes them.
 //!
 //! Backend: dense `NalgebraMat` + `NalgebraLU` (partial pivoting) for small or dense
-//! systems; `FaerSparseMat` + `FaerSparseLU` when the system is large and sparse. diffsol's
+//! systems, the problem given as closures; `FaerSparseMat` + `FaerSparseLU` when the system
+//! is large and sparse, the problem given as its matrices ([`SparseLinearOde`]: no pattern
+//! probing, nothing of size n × n). diffsol's
 //! dense `FaerLU` is deliberately not used: it pivots fully and is ~10× slower per
 //! factorization at n = 2000 (docs/model.md §7.6).
 
 use super::first_order::FirstOrderForm;
+use super::sparse_equations::SparseLinearOde;
 use super::{DirectStats, SampleFn, SampleSink};
 use crate::model::{DirectMethod, DirectSettings, Sampling};
 use crate::solutions::SolveError;
-use crate::system::LinearSystem;
+use crate::system::{LinearSystem, SparseSystem};
 use diffsol::error::OdeSolverError;
 use diffsol::{
     DiffsolError, FaerSparseLU, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeEquations,
@@ -38,12 +41,65 @@ pub(super) fn integrate(
             settings.rtol, settings.atol
         )));
     }
-    let form = FirstOrderForm::new(sys);
-    if form.nstates() >= SPARSE_MIN_STATES && form.newton_density() <= SPARSE_MAX_DENSITY {
-        run_sparse(&form, y0, settings, sampling, max_steps, on_sample)
+    let sparse = sys.to_sparse();
+    let form = FirstOrderForm::new(&sparse);
+    let large = form.nstates() >= SPARSE_MIN_STATES && form.newton_density() <= SPARSE_MAX_DENSITY;
+    if large || !sys.has_dense() {
+        run_sparse(&sparse, y0, settings, sampling, max_steps, on_sample)
     } else {
         run_dense(&form, y0, settings, sampling, max_steps, on_sample)
     }
+}
+
+/// The sparse backend on the matrices themselves (see [`SparseLinearOde`]).
+fn run_sparse(
+    sys: &SparseSystem,
+    y0: &[f64],
+    settings: &DirectSettings,
+    sampling: &Sampling,
+    max_steps: usize,
+    on_sample: &mut SampleFn<'_>,
+) -> Result<DirectStats, SolveError> {
+    let eqn = SparseLinearOde::new(sys, y0).map_err(SolveError::Setup)?;
+    let mut problem = OdeBuilder::<FaerSparseMat<f64>>::new()
+        .rtol(settings.rtol)
+        .atol([settings.atol])
+        .build_from_eqn(eqn)
+        .map_err(|e| SolveError::Setup(format!("diffsol problem: {e}")))?;
+    problem.ode_options.max_number_timesteps = max_steps;
+    problem.ode_options.update_rhs_jacobian_after_steps = usize::MAX;
+    let mut stats = DirectStats {
+        method: settings.method.name().to_string(),
+        linear_solver: "sparse-faer-lu".to_string(),
+        max_steps,
+        ..DirectStats::default()
+    };
+    let setup = |e: DiffsolError| SolveError::Setup(format!("diffsol solver: {e}"));
+    let result = match settings.method {
+        DirectMethod::Bdf => {
+            let solver = problem.bdf::<FaerSparseLU<f64>>().map_err(setup)?;
+            drive(
+                solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
+            )
+        }
+        DirectMethod::TrBdf2 => {
+            let solver = problem.tr_bdf2::<FaerSparseLU<f64>>().map_err(setup)?;
+            drive(
+                solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
+            )
+        }
+        DirectMethod::Esdirk34 => {
+            let solver = problem.esdirk34::<FaerSparseLU<f64>>().map_err(setup)?;
+            drive(
+                solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
+            )
+        }
+        other => Err(SolveError::Setup(format!(
+            "`{}` is not an adaptive diffsol method",
+            other.name()
+        ))),
+    };
+    result.map(|()| stats)
 }
 
 /// Build the problem on one backend and run the chosen method. A macro rather than a
@@ -131,12 +187,6 @@ backend_runner!(
     NalgebraMat<f64>,
     NalgebraLU<f64>,
     "dense-nalgebra-lu"
-);
-backend_runner!(
-    run_sparse,
-    FaerSparseMat<f64>,
-    FaerSparseLU<f64>,
-    "sparse-faer-lu"
 );
 
 /// diffsol starts a mass-matrix problem from f(y0) as if it were ẏ; replace it by the true

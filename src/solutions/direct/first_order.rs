@@ -7,8 +7,8 @@
 //! that makes them O(nnz) and lets diffsol's NaN probing find the true sparsity pattern when
 //! a sparse backend is used.
 
-use crate::system::LinearSystem;
-use nalgebra::DMatrix;
+use crate::sparse::SparseMatrix;
+use crate::system::SparseSystem;
 
 /// A square matrix by compressed rows: `row_start[i]..row_start[i + 1]` index `cols`/`vals`.
 #[derive(Debug, Clone)]
@@ -19,15 +19,16 @@ struct Csr {
 }
 
 impl Csr {
-    fn from_dense(m: &DMatrix<f64>) -> Csr {
+    fn from_sparse(m: &SparseMatrix) -> Csr {
         let mut row_start = vec![0];
-        let (mut cols, mut vals) = (Vec::new(), Vec::new());
-        for i in 0..m.nrows() {
-            for j in 0..m.ncols() {
-                if m[(i, j)] != 0.0 {
-                    cols.push(j);
-                    vals.push(m[(i, j)]);
-                }
+        let (mut cols, mut vals) = (Vec::with_capacity(m.nnz()), Vec::with_capacity(m.nnz()));
+        let entries = m.entries_by_row();
+        let mut next = 0;
+        for i in 0..m.n() {
+            while next < entries.len() && entries[next].0 == i {
+                cols.push(entries[next].1);
+                vals.push(entries[next].2);
+                next += 1;
             }
             row_start.push(cols.len());
         }
@@ -64,12 +65,12 @@ pub(super) struct FirstOrderForm {
 }
 
 impl FirstOrderForm {
-    pub(super) fn new(sys: &LinearSystem) -> FirstOrderForm {
+    pub(super) fn new(sys: &SparseSystem) -> FirstOrderForm {
         FirstOrderForm {
             n: sys.dofs(),
-            m: Csr::from_dense(&sys.m),
-            f: Csr::from_dense(&sys.f),
-            k: Csr::from_dense(&sys.k),
+            m: Csr::from_sparse(&sys.m),
+            f: Csr::from_sparse(&sys.f),
+            k: Csr::from_sparse(&sys.k),
         }
     }
 
@@ -215,6 +216,8 @@ impl FirstOrderForm {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::system::LinearSystem;
+    use nalgebra::DMatrix;
 
     #[test]
     fn initial_rate_solves_the_mass() {
@@ -243,12 +246,13 @@ mod tests {
     #[test]
     fn apply_and_mass_match_dense_products() {
         let sys = LinearSystem {
+            sparse: None,
             coordinates: vec!["a".into(), "b".into()],
             m: DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 1.0]),
             f: DMatrix::from_row_slice(2, 2, &[0.3, -0.1, -0.1, 0.2]),
             k: DMatrix::from_row_slice(2, 2, &[5.0, -2.0, -2.0, 3.0]),
         };
-        let form = FirstOrderForm::new(&sys);
+        let form = FirstOrderForm::new(&sys.to_sparse());
         let x = [1.0, -2.0, 0.5, 0.25];
         let mut out = [0.0; 4];
         form.apply(&x, &mut out);
