@@ -45,7 +45,7 @@ pub(super) fn integrate(
     let form = FirstOrderForm::new(&sparse);
     let large = form.nstates() >= SPARSE_MIN_STATES && form.newton_density() <= SPARSE_MAX_DENSITY;
     if large || !sys.has_dense() {
-        run_sparse(&sparse, y0, settings, sampling, max_steps, on_sample)
+        run_sparse(&sparse, &form, y0, settings, sampling, max_steps, on_sample)
     } else {
         run_dense(&form, y0, settings, sampling, max_steps, on_sample)
     }
@@ -54,6 +54,7 @@ pub(super) fn integrate(
 /// The sparse backend on the matrices themselves (see [`SparseLinearOde`]).
 fn run_sparse(
     sys: &SparseSystem,
+    form: &FirstOrderForm,
     y0: &[f64],
     settings: &DirectSettings,
     sampling: &Sampling,
@@ -76,20 +77,39 @@ fn run_sparse(
     };
     let setup = |e: DiffsolError| SolveError::Setup(format!("diffsol solver: {e}"));
     let result = match settings.method {
+        // The true starting rate, as on the dense backend (see `start_from_true_rate`).
         DirectMethod::Bdf => {
-            let solver = problem.bdf::<FaerSparseLU<f64>>().map_err(setup)?;
+            let mut state = problem.bdf_state::<FaerSparseLU<f64>>().map_err(setup)?;
+            start_from_true_rate(&mut state, form, y0, settings, 1);
+            let solver = problem
+                .bdf_solver::<FaerSparseLU<f64>>(state)
+                .map_err(setup)?;
             drive(
                 solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
             )
         }
         DirectMethod::TrBdf2 => {
-            let solver = problem.tr_bdf2::<FaerSparseLU<f64>>().map_err(setup)?;
+            let tableau = Tableau::<f64>::tr_bdf2();
+            let mut state = problem
+                .rk_state_and_consistent::<FaerSparseLU<f64>>(&tableau)
+                .map_err(setup)?;
+            start_from_true_rate(&mut state, form, y0, settings, tableau.order());
+            let solver = problem
+                .tr_bdf2_solver::<FaerSparseLU<f64>>(state)
+                .map_err(setup)?;
             drive(
                 solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
             )
         }
         DirectMethod::Esdirk34 => {
-            let solver = problem.esdirk34::<FaerSparseLU<f64>>().map_err(setup)?;
+            let tableau = Tableau::<f64>::esdirk34();
+            let mut state = problem
+                .rk_state_and_consistent::<FaerSparseLU<f64>>(&tableau)
+                .map_err(setup)?;
+            start_from_true_rate(&mut state, form, y0, settings, tableau.order());
+            let solver = problem
+                .esdirk34_solver::<FaerSparseLU<f64>>(state)
+                .map_err(setup)?;
             drive(
                 solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
             )
