@@ -223,12 +223,13 @@ mod tests {
     fn initial_rate_solves_the_mass() {
         // M a = −K q − F v for a coupled 3 × 3 system, checked by multiplying back.
         let sys = LinearSystem {
+            sparse: None,
             coordinates: vec!["a".into(), "b".into(), "c".into()],
             m: DMatrix::from_row_slice(3, 3, &[200.0, 30.0, 0.0, 30.0, 50.0, 5.0, 0.0, 5.0, 1.0]),
             f: DMatrix::from_row_slice(3, 3, &[0.3, -0.1, 0.0, -0.1, 0.2, 0.0, 0.0, 0.0, 0.1]),
             k: DMatrix::from_row_slice(3, 3, &[4e6, -1e6, 0.0, -1e6, 2e6, -1e5, 0.0, -1e5, 1e5]),
         };
-        let form = FirstOrderForm::new(&sys);
+        let form = FirstOrderForm::new(&sys.to_sparse());
         let y = [1.0, -0.5, 0.25, 2.0, 0.0, -1.0];
         let rate = form.initial_rate(&y);
         assert_eq!(&rate[..3], &y[3..]);
