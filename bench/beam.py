@@ -87,7 +87,7 @@ def static_tip_deflection(elements):
     return q
 
 
-def request(elements, modes, method, t_end, interval):
+def request(elements, modes, method, t_end, interval, step=1e-4):
     names, m, k = assemble(elements)
     w1, w5 = [2 * math.pi * f for f in (analytic_hz(5)[0], analytic_hz(5)[4])]
     # Rayleigh: ζ(ω) = a/(2ω) + bω/2 equal to ZETA at ω1 and ω5.
@@ -114,6 +114,9 @@ def request(elements, modes, method, t_end, interval):
         "sampling": {"t_end_s": t_end, "interval_s": interval},
         "direct": {"method": method},
     }
+    if method == "generalized-alpha":
+        # Undamped trapezoidal rule at 0.1 ms: 170 steps per period of the fifth mode.
+        req["direct"].update(step_s=step, rho_inf=1.0)
     if modes:
         req["modes"] = {"count": modes}
     return req
@@ -141,14 +144,17 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--elements", type=int, default=1000, help="beam elements (DOF = 2 × elements)")
     ap.add_argument("--modes", type=int, default=50, help="modes of the truncated solution (0: the default)")
-    ap.add_argument("--method", default="bdf", help="direct method of the cross-check")
+    ap.add_argument("--method", default="generalized-alpha",
+                    help="direct method of the cross-check (bdf is very slow on this stiff model)")
+    ap.add_argument("--step", type=float, default=1e-4, help="generalized-alpha step [s]")
     ap.add_argument("--t-end", type=float, default=2.0)
     ap.add_argument("--interval", type=float, default=0.01)
     ap.add_argument("--check", metavar="NDJSON", help="check a run's output instead of writing a request")
     args = ap.parse_args()
     if args.check:
         sys.exit(0 if check(args.check, args.elements) else 1)
-    json.dump(request(args.elements, args.modes, args.method, args.t_end, args.interval), sys.stdout)
+    json.dump(request(args.elements, args.modes, args.method, args.t_end, args.interval,
+                      args.step), sys.stdout)
 
 
 if __name__ == "__main__":
