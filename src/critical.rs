@@ -41,17 +41,29 @@ pub struct CriticalOptions {
     pub coordinate: Option<String>,
     /// Largest scale of the initial condition tried (default 10, at most 100).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(range(min = 0.0, max = 100.0))]
+    #[schemars(extend("exclusiveMinimum" = 0), range(max = MAX_MAX_SCALE))]
     pub max_scale: Option<f64>,
 }
 
-/// A critical-study request as documented: a run request plus [`CriticalOptions`].
+/// A critical-study request as documented: a run request of an excavator plus
+/// [`CriticalOptions`].
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+#[schemars(extend("additionalProperties" = false), transform = model_is_excavator)]
 pub struct CriticalRequest {
     #[serde(flatten)]
     pub run: RunRequest,
     #[serde(flatten)]
     pub options: CriticalOptions,
+}
+
+fn model_is_excavator(schema: &mut schemars::Schema) {
+    if let Some(model) = schema
+        .get_mut("properties")
+        .and_then(|p| p.get_mut("model"))
+        .and_then(|m| <&mut schemars::Schema>::try_from(m).ok())
+    {
+        crate::model::excavator_only(model);
+    }
 }
 
 /// The first event: what is being bisected.

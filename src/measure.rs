@@ -20,21 +20,34 @@ pub const CHANNELS: [&str; 13] = [
     "c1", "c2", "c3", "c4", "c5", "p21", "p22", "p31", "p32", "p41", "p42", "p51", "p52",
 ];
 
-/// A measured run to reconstruct.
+/// A measured run to reconstruct: exactly one of `series` and `csv`, and at most one of
+/// `model` and `machine`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
+#[schemars(extend(
+    "oneOf" = [
+        {"required": ["series"], "properties": {"series": {"type": "object"}, "csv": {"type": "null"}}},
+        {"required": ["csv"], "properties": {"csv": {"type": "string"}, "series": {"type": "null"}}}
+    ],
+    "not" = {"required": ["model", "machine"], "properties": {"model": {"type": "object"}, "machine": {"type": "string"}}}
+))]
 pub struct MeasurementRequest {
-    /// The machine: a run request's excavator model; the embedded default when omitted.
+    /// The machine: a run request's excavator model (kind `excavator`); the embedded default
+    /// when omitted.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = crate::model::excavator_only)]
     pub model: Option<Model>,
-    /// Name of an embedded machine instead of `model` (e.g. `excavator-16t-80c`).
+    /// Name of an embedded machine instead of `model`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = machine_names)]
     pub machine: Option<String>,
     /// Sensor geometry of eq. 20.
     #[serde(default)]
     pub sensor: SensorGeometry,
-    /// The series: `{"t": [...], "c1": [...], ...}`, or give `csv`.
+    /// The series: `{"t": [...], "c1": [...], ...}`, or give `csv`. `t` [s] is required (at
+    /// least two samples, increasing); every channel has as many values as `t`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = series_schema)]
     pub series: Option<BTreeMap<String, Vec<f64>>>,
     /// CSV text: a header row of channel names, time [s] in the first column; lines starting
     /// with `#` are comments. Units: `c1` m, `c2` rad, `c3`…`c5` m, `p21`…`p52` MPa.
@@ -50,11 +63,13 @@ pub struct MeasurementRequest {
 #[serde(deny_unknown_fields)]
 pub struct SensorGeometry {
     /// a1: sensor position from the undercarriage centre along the footprint [m]
-    /// (default 0: above the centre).
+    /// (default 0: above the centre; 2·a1 must differ from L).
     #[serde(default)]
+    #[schemars(range(min = -MAX_SENSOR_OFFSET_M, max = MAX_SENSOR_OFFSET_M))]
     pub a1_m: f64,
     /// L: track footprint length [m]; the machine's bearing length when omitted.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = crate::model::bounds::positive)]
     pub footprint_length_m: Option<f64>,
 }
 
@@ -65,6 +80,28 @@ impl Default for SensorGeometry {
             footprint_length_m: None,
         }
     }
+}
+
+/// The schema of `machine`: the embedded machines' names (or null).
+fn machine_names(schema: &mut schemars::Schema) {
+    let mut names: Vec<serde_json::Value> = crate::examples::names()
+        .into_iter()
+        .map(Into::into)
+        .collect();
+    names.push(serde_json::Value::Null);
+    schema.insert("enum".into(), names.into());
+}
+
+/// The schema of `series`: the channels by name, `t` required with at least two times of
+/// plausible magnitude.
+fn series_schema(schema: &mut schemars::Schema) {
+    let mut t =
+        schemars::json_schema!({"type": "array", "items": {"type": "number"}, "minItems": 2});
+    crate::model::bounds::finite(&mut t);
+    let names: Vec<&str> = std::iter::once("t").chain(CHANNELS).collect();
+    schema.insert("required".into(), serde_json::json!(["t"]));
+    schema.insert("propertyNames".into(), serde_json::json!({ "enum": names }));
+    schema.insert("properties".into(), serde_json::json!({ "t": t }));
 }
 
 /// The time series as columns, validated.

@@ -23,7 +23,8 @@ pub struct SweepRequest {
     /// The run request every case starts from.
     #[schemars(with = "RunRequest")]
     pub base: Value,
-    /// For each JSON pointer into `base`, the values it takes.
+    /// For each JSON pointer into `base` (`/model/oil/temperature_c`), the values it takes.
+    #[schemars(extend("propertyNames" = {"pattern": "^/"}))]
     pub vary: BTreeMap<String, Values>,
     /// Evaluate only the cases k with k mod count = index.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -34,6 +35,8 @@ pub struct SweepRequest {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(untagged)]
 pub enum Values {
+    /// The values, at least one.
+    #[schemars(extend("minItems" = 1))]
     List(Vec<Value>),
     Range(Range),
 }
@@ -45,6 +48,8 @@ pub struct Range {
     pub from: f64,
     pub to: f64,
     /// Number of values (≥ 2), or 1 for `from` alone.
+    #[serde(deserialize_with = "crate::model::bounds::whole")]
+    #[schemars(range(min = 1, max = u64::MAX))]
     pub steps: usize,
 }
 
@@ -52,7 +57,13 @@ pub struct Range {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Shard {
+    /// This shard, from 0; less than `count`.
+    #[serde(deserialize_with = "crate::model::bounds::whole")]
+    #[schemars(range(max = u64::MAX))]
     pub index: usize,
+    /// Number of shards.
+    #[serde(deserialize_with = "crate::model::bounds::whole")]
+    #[schemars(range(min = 1, max = u64::MAX))]
     pub count: usize,
 }
 

@@ -5,6 +5,7 @@
 //! (x, z) pairs in the owning member's frame, measured from the member's own joint O_i (the
 //! start of its s_i): x_i along the chord to the next joint, z_i the upper normal.
 
+use super::bounds;
 use super::oil::Oil;
 use crate::error::{pointer_token, Checker, Violation};
 use schemars::JsonSchema;
@@ -16,7 +17,9 @@ use std::collections::BTreeMap;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ExcavatorModel {
-    /// L1 undercarriage, L2 platform, L3 boom, L4 stick, L5 bucket (eq. 1), in that order.
+    /// L1 undercarriage, L2 platform, L3 boom, L4 stick, L5 bucket (eq. 1), in that order;
+    /// L2 … L5 need `j_z_kg_m2` (the slew block), L3 and L4 a non-zero `s_m`.
+    #[schemars(transform = members_by_position)]
     pub members: [Member; 5],
     /// The three manipulator cylinders C3, C4, C5 (eqs. 2, 10, 12, 15, 16).
     pub cylinders: Cylinders,
@@ -45,7 +48,34 @@ pub struct ExcavatorModel {
     /// calibrated against the paper's measured behaviour. Only the tags are checked; a key
     /// naming a field the model no longer has is kept, harmless.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    #[schemars(extend("additionalProperties" = {"type": "string", "pattern": "^\\[(PUB|DER|EST|CAL)\\]"}))]
     pub provenance: BTreeMap<String, String>,
+}
+
+/// `members` item by item: L2 … L5 with a `j_z_kg_m2` (L1 with or without), the boom and
+/// the stick (L3, L4) with a non-zero `s_m`.
+fn members_by_position(schema: &mut schemars::Schema) {
+    use serde_json::json;
+    let j_z = json!({"required": ["j_z_kg_m2"], "properties": {"j_z_kg_m2": {"type": "number"}}});
+    // x ≠ 0 or z ≠ 0, spelled without `not` (which generators of test data handle poorly).
+    let side = |i: usize, bound: &str| {
+        let mut items = vec![json!(true); i];
+        items.push(serde_json::Value::Object(
+            [(bound.to_string(), json!(0))].into_iter().collect(),
+        ));
+        json!({ "prefixItems": items })
+    };
+    let (above, below) = ("exclusiveMinimum", "exclusiveMaximum");
+    let nonzero = [
+        side(0, above),
+        side(0, below),
+        side(1, above),
+        side(1, below),
+    ];
+    let long = json!({"properties": {"s_m": {"anyOf": nonzero}}});
+    let both = json!({"allOf": [j_z.clone(), long]});
+    let prefix = [json!(true), j_z.clone(), both.clone(), both, j_z];
+    schema.insert("allOf".into(), json!([{ "prefixItems": prefix }]));
 }
 
 /// One member L_i = {s_i, t_i, m_i, J_i} (eq. 1).
@@ -53,18 +83,20 @@ pub struct ExcavatorModel {
 #[serde(deny_unknown_fields)]
 pub struct Member {
     /// s_i: joint O_i to the next joint O_{i+1} (for L5: to the tooth tip) [m], local (x, z).
+    #[schemars(transform = bounds::finite)]
     pub s_m: [f64; 2],
     /// t_i: joint O_i to the mass centre [m], local (x, z).
+    #[schemars(transform = bounds::finite)]
     pub t_m: [f64; 2],
     /// m_i [kg].
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub mass_kg: f64,
     /// Central moment of inertia about the axis parallel to Y [kg·m²].
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub j_y_kg_m2: f64,
     /// Central moment of inertia about the vertical axis [kg·m²] (slew block; not used for L1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub j_z_kg_m2: Option<f64>,
 }
 
@@ -97,37 +129,37 @@ impl Cylinders {
 #[serde(deny_unknown_fields)]
 pub struct Cylinder {
     /// Bore D [m] (piston diameter; A1 = πD²/4).
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub bore_m: f64,
     /// Rod diameter [m] (A2 = π(D² − rod²)/4).
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub rod_m: f64,
     /// c_p: pin-to-pin length fully retracted [m].
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub c_min_m: f64,
     /// c_k: pin-to-pin length fully extended [m].
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub c_max_m: f64,
     /// n_c: cylinders acting in parallel (default 1).
-    #[serde(default = "one")]
-    #[schemars(range(min = 1))]
+    #[serde(default = "one", deserialize_with = "bounds::whole")]
+    #[schemars(range(min = 1, max = u32::MAX))]
     pub count: u32,
     /// Mass of one cylinder [kg], lumped half at each attachment point (docs/model.md §2).
     /// Default 0: the member masses already contain the cylinders.
     #[serde(default)]
-    #[schemars(range(min = 0))]
+    #[schemars(transform = bounds::non_negative)]
     pub mass_kg: f64,
     /// V1: dead volume of the head (piston-side) chamber and its hoses [m³].
-    #[schemars(range(min = 0))]
+    #[schemars(transform = bounds::non_negative)]
     pub dead_volume_head_m3: f64,
     /// V2: dead volume of the rod-side chamber and its hoses [m³].
-    #[schemars(range(min = 0))]
+    #[schemars(transform = bounds::non_negative)]
     pub dead_volume_rod_m3: f64,
     /// l: piston (guide) length in eq. 16 [m].
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub piston_length_m: f64,
     /// Diametral clearance D − d between piston and bore [m] (eq. 16).
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub clearance_m: f64,
     /// How eq. 16's gap term (D − d) is read (docs/model.md §9.5.3); default diametral.
     #[serde(default)]
@@ -138,6 +170,7 @@ pub struct Cylinder {
     /// [`DEFAULT_CYLINDER_RELIEF_PA`]). Used by the nonlinear model (docs/model.md §10) and by
     /// the linear model's range check (`linear_valid_until_s`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bounds::positive)]
     pub relief_pa: Option<f64>,
 }
 
@@ -188,9 +221,11 @@ pub enum Attachment {
     /// The transmission given directly: i_c = ∂c/∂θ [m/rad] (signed: positive when the
     /// cylinder extends as θ grows) and the cylinder length at the pose.
     MomentArm {
-        /// i_c [m/rad].
+        /// i_c [m/rad], not zero.
+        #[schemars(transform = bounds::finite, extend("not" = {"const": 0}))]
         moment_arm_m: f64,
         /// c at the pose [m].
+        #[schemars(transform = bounds::positive)]
         length_m: f64,
     },
 }
@@ -200,6 +235,8 @@ pub enum Attachment {
 #[serde(deny_unknown_fields)]
 pub struct Pin {
     pub member: MemberId,
+    /// (x, z) [m].
+    #[schemars(transform = bounds::finite)]
     pub at_m: [f64; 2],
 }
 
@@ -229,10 +266,10 @@ pub struct FourBar {
     /// Guide-link pivot G (on L4).
     pub guide_pivot: Pin,
     /// Guide link length |GJ| [m].
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub guide_link_m: f64,
     /// Connecting link length |JK| [m].
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub connecting_link_m: f64,
     /// Bucket pin K of the connecting link (on L5).
     pub bucket_pin: Pin,
@@ -257,30 +294,31 @@ pub enum LinkSide {
 pub struct SlewDrive {
     /// d21 referred to the platform [m³/rad] (or give the motor's with `gear_ratio`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub displacement_m3_per_rad: Option<f64>,
     /// Motor displacement per radian of the motor shaft [m³/rad].
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub motor_displacement_m3_per_rad: Option<f64>,
     /// Motor turns per platform turn.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub gear_ratio: Option<f64>,
     /// V21 = V22: oil volume of each motor duct [m³].
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub duct_volume_m3: f64,
     /// b2 at the platform [N·m·s/rad] (or give `damping_ratio`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(range(min = 0))]
+    #[schemars(transform = bounds::non_negative)]
     pub damping_nms_per_rad: Option<f64>,
     /// ζ of the slew mode: b2 = 2ζ√(k2·M22).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(range(min = 0))]
+    #[schemars(transform = bounds::non_negative)]
     pub damping_ratio: Option<f64>,
     /// Swing relief setting [Pa] (default [`DEFAULT_SWING_RELIEF_PA`]). The slew stays a
     /// linear block in every model; the setting is reported beside its pressures.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bounds::positive)]
     pub relief_pa: Option<f64>,
 }
 
@@ -289,42 +327,43 @@ pub struct SlewDrive {
 #[serde(deny_unknown_fields)]
 pub struct SupportBase {
     /// Track gauge (centre to centre) [m]; a = gauge/2.
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub gauge_m: f64,
     /// Shoe width [m].
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub shoe_width_m: f64,
     /// Track length bearing on the ground [m] (A1 = length × shoe width).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub bearing_length_m: Option<f64>,
     /// Height of the L1 mass centre O above the ground [m] (working range, lift chart).
-    #[schemars(range(min = 0))]
+    #[schemars(transform = bounds::non_negative)]
     pub centre_height_m: f64,
     /// E_ro: modulus of subgrade reaction [N/m³] (eq. 11), or give `soil` or `k_o_n_per_m`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub reaction_modulus_n_per_m3: Option<f64>,
     /// A soil preset instead of E_ro (mid-range of Bowles, Table 9-1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub soil: Option<Soil>,
     /// E_po: damping modulus [s] (eq. 14), or give `b_o_ns_per_m`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(range(min = 0))]
+    #[schemars(transform = bounds::non_negative)]
     pub damping_modulus_s: Option<f64>,
     /// k_o under one track [N/m], given directly.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub k_o_n_per_m: Option<f64>,
     /// b_o under one track [N·s/m], given directly.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(range(min = 0))]
+    #[schemars(transform = bounds::non_negative)]
     pub b_o_ns_per_m: Option<f64>,
     /// What eq. 11's A1 is (docs/model.md §9.5.2); default `per_track`.
     #[serde(default)]
     pub footprint: Footprint,
     /// X of the tipping line [m]; default the near track's outer edge, a + shoe/2.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bounds::finite)]
     pub tipping_line_x_m: Option<f64>,
     /// The ground under the tracks (docs/model.md §3, §10); default `two_springs`.
     #[serde(default, skip_serializing_if = "GroundLaw::is_two_springs")]
@@ -333,6 +372,7 @@ pub struct SupportBase {
     /// spring that ties each shoe's centre-bottom point in place; used by the `winkler`
     /// ground law (default k_o).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bounds::positive)]
     pub tangential_stiffness_n_per_m: Option<f64>,
 }
 
@@ -439,6 +479,7 @@ impl Soil {
 /// Pose angles [deg].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
+#[schemars(transform = bounds::finite)]
 pub struct Pose {
     /// θ3o: boom relative to the platform.
     pub theta3: f64,
@@ -460,13 +501,28 @@ impl Pose {
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Payload {
     /// A point mass added at a point of the bucket (L5 frame from O5); no own inertia.
-    PointMass { mass_kg: f64, at_m: [f64; 2] },
+    PointMass {
+        /// [kg].
+        #[schemars(transform = bounds::positive)]
+        mass_kg: f64,
+        /// Where, (x, z) in the bucket's frame from O5 [m].
+        #[schemars(transform = bounds::finite)]
+        at_m: [f64; 2],
+    },
     /// The loaded bucket replaces L5's m5, t5 and J5 (e.g. 1 540 kg, (0.62, 0.12), 450 kg m²
     /// for 0.6 m³ at 1.7 t/m³).
     LoadedBucket {
+        /// [kg], at least the empty bucket's.
+        #[schemars(transform = bounds::positive)]
         mass_kg: f64,
+        /// Mass centre, (x, z) in the bucket's frame from O5 [m].
+        #[schemars(transform = bounds::finite)]
         t_m: [f64; 2],
+        /// [kg·m²].
+        #[schemars(transform = bounds::positive)]
         j_y_kg_m2: f64,
+        /// [kg·m²].
+        #[schemars(transform = bounds::positive)]
         j_z_kg_m2: f64,
     },
 }

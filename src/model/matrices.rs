@@ -1,5 +1,6 @@
 //! The `matrices` model: any linear second-order system M·q̈ + F·q̇ + K·q = 0.
 
+use super::bounds;
 use crate::error::{Checker, Violation};
 use crate::sparse::SparseMatrix;
 use crate::system::{LinearSystem, SparseSystem, DENSE_COPY_MAX_DOFS};
@@ -13,6 +14,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 #[serde(deny_unknown_fields)]
 pub struct MatricesModel {
     /// Coordinate names, unique, in matrix order.
+    #[schemars(length(min = 1), extend("uniqueItems" = true), inner(length(min = 1)))]
     pub coordinates: Vec<String>,
     /// Mass matrix, n×n, symmetric positive definite.
     #[serde(rename = "M")]
@@ -30,6 +32,7 @@ pub struct MatricesModel {
 #[serde(untagged)]
 pub enum Matrix {
     /// Dense: n rows of n numbers.
+    #[schemars(transform = bounds::finite)]
     Dense(Vec<Vec<f64>>),
     /// Sparse, in coordinate (triplet) form: what large models are sent as.
     Triplets(Triplets),
@@ -41,8 +44,16 @@ pub enum Matrix {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Triplets {
+    /// Row index of each entry, from 0.
+    #[serde(deserialize_with = "bounds::whole_vec")]
+    #[schemars(inner(range(max = u64::MAX)))]
     pub rows: Vec<usize>,
+    /// Column index of each entry, from 0.
+    #[serde(deserialize_with = "bounds::whole_vec")]
+    #[schemars(inner(range(max = u64::MAX)))]
     pub cols: Vec<usize>,
+    /// The entries.
+    #[schemars(transform = bounds::finite)]
     pub values: Vec<f64>,
 }
 

@@ -5,6 +5,7 @@
 //! Validation returns every violation with its JSON pointer; nothing downstream sees an
 //! unvalidated value.
 
+pub mod bounds;
 pub mod excavator;
 pub mod matrices;
 pub mod nonlinear;
@@ -32,4 +33,23 @@ pub enum Model {
     Excavator(Box<ExcavatorModel>),
     /// M, F, K given directly, for any linear system and for services that already have them.
     Matrices(Box<MatricesModel>),
+}
+
+/// Schema transform of a `model` property: the excavator form of [`Model`] only.
+pub(crate) fn excavator_only(schema: &mut schemars::Schema) {
+    // `{"$ref": Model}` (or a nullable `anyOf` of it): the kind is pinned beside the reference.
+    let pin = serde_json::json!({"kind": {"const": "excavator"}});
+    match schema
+        .get_mut("anyOf")
+        .and_then(serde_json::Value::as_array_mut)
+    {
+        Some(branches) => {
+            for b in branches.iter_mut().filter(|b| b.get("$ref").is_some()) {
+                b["properties"] = pin.clone();
+            }
+        }
+        None => {
+            schema.insert("properties".into(), pin);
+        }
+    }
 }

@@ -2,6 +2,7 @@
 //! with friction, chamber pressures with a cavitation floor and relief valves, end stops.
 //! A run request with `"nonlinear": {}` integrates that model beside the linear one.
 
+use super::bounds;
 use crate::error::Checker;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -13,18 +14,18 @@ pub struct NonlinearSettings {
     /// Coulomb friction coefficient μ between the track shoes and the ground (default 0.5);
     /// 0 removes every tangential force.
     #[serde(default = "default_mu")]
-    #[schemars(range(min = 0.0, max = 2.0))]
+    #[schemars(transform = bounds::non_negative, range(max = 2.0))]
     pub friction_coefficient: f64,
     /// Tangential (sticking) stiffness of one track's contact [N/m]; default the track's
     /// vertical stiffness k_o.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(range(min = 0.0))]
+    #[schemars(transform = bounds::positive)]
     pub tangential_stiffness_n_per_m: Option<f64>,
     /// Pressure of a chamber that holds no load at rest [Pa] (return-line back pressure,
     /// default 0.5 MPa); the loaded chamber of the same cylinder rises so that the static
     /// force is unchanged.
     #[serde(default = "default_base_pressure")]
-    #[schemars(range(min = 0.0, max = 5.0e6))]
+    #[schemars(transform = bounds::non_negative, range(max = 5.0e6))]
     pub base_pressure_pa: f64,
     /// Port relief valves open above their settings (default true).
     #[serde(default = "yes")]

@@ -10,6 +10,7 @@
 //! - E_u = 1.4·10⁹ exp(−0.01542 (T − 80 °C)) Pa, the exponential through the paper's two
 //!   points (1.4·10⁹ Pa at 80 °C, 1.2·10⁹ Pa at 90 °C), valid 60 - 100 °C only.
 
+use super::bounds;
 use crate::error::{Checker, Violation};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -71,22 +72,24 @@ pub struct Oil {
     pub grade: Option<OilGrade>,
     /// Custom kinematic viscosity at 40 °C [cSt] (with `nu100_cst`, instead of `grade`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub nu40_cst: Option<f64>,
     /// Custom kinematic viscosity at 100 °C [cSt].
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub nu100_cst: Option<f64>,
-    /// Oil temperature [°C].
+    /// Oil temperature [°C]; 60 to 100 °C unless `bulk_modulus_pa` is given (the validity range
+    /// of the bulk-modulus law).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bounds::finite)]
     pub temperature_c: Option<f64>,
     /// Effective bulk modulus E_u [Pa], given directly (eq. 12).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub bulk_modulus_pa: Option<f64>,
     /// Dynamic viscosity η [Pa·s], given directly (eq. 16).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub viscosity_pa_s: Option<f64>,
 }
 

@@ -1,7 +1,7 @@
 //! The run request: the model plus initial conditions, sampling, the direct method, the
 //! damping-time threshold and optional acceptance criteria.
 
-use super::Model;
+use super::{bounds, Model};
 use crate::error::{pointer_token, Checker, InputError, Violation};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -13,6 +13,7 @@ use std::collections::BTreeMap;
 pub struct RunRequest {
     /// Contract version the client expects; the current one (`1.0`) when omitted.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("enum" = [crate::SCHEMA_VERSION, null]))]
     pub schema_version: Option<String>,
     /// The system.
     pub model: Model,
@@ -105,9 +106,11 @@ fn default_threshold() -> f64 {
 pub struct InitialConditions {
     /// q(0): metres or radians, by coordinate name.
     #[serde(default)]
+    #[schemars(transform = bounds::finite)]
     pub displacement: BTreeMap<String, f64>,
     /// q̇(0): m/s or rad/s, by coordinate name.
     #[serde(default)]
+    #[schemars(transform = bounds::finite)]
     pub velocity: BTreeMap<String, f64>,
 }
 
@@ -117,11 +120,11 @@ pub struct InitialConditions {
 pub struct Sampling {
     /// End of the simulated span [s] (default 10).
     #[serde(default = "default_t_end")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub t_end_s: f64,
     /// Interval between output samples [s] (default 0.005: 2001 samples over 10 s).
     #[serde(default = "default_dt")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub interval_s: f64,
 }
 
@@ -192,11 +195,11 @@ pub struct DirectSettings {
     pub method: DirectMethod,
     /// Relative tolerance of the adaptive methods (default 1e-8). Local, per step.
     #[serde(default = "default_rtol")]
-    #[schemars(extend("exclusiveMinimum" = 0, "maximum" = 0.1))]
+    #[schemars(transform = bounds::positive, range(max = 0.1))]
     pub rtol: f64,
     /// Absolute tolerance of the adaptive methods (default 1e-10).
     #[serde(default = "default_atol")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub atol: f64,
     /// Generalized-α spectral radius at infinite frequency, in [0, 1] (default 0.9).
     #[serde(default = "default_rho")]
@@ -205,7 +208,7 @@ pub struct DirectSettings {
     /// Generalized-α fixed step [s]; the sample interval divided by 10 when omitted. The
     /// sample interval must be a whole multiple of it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(transform = bounds::positive)]
     pub step_s: Option<f64>,
 }
 
@@ -234,6 +237,7 @@ impl Default for DirectSettings {
 /// Acceptance criteria; each one given is checked and reported in `summary.verdict`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
+#[schemars(transform = bounds::finite)]
 pub struct Criteria {
     /// Minimum dynamic stability margin R_far,min / R_far,static (excavator only).
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -226,15 +226,17 @@ fn narrow<'s>(
 ) -> Option<&'s Value> {
     for depth in 0..MAX_SCHEMA_DEPTH {
         let m = s.as_object()?;
+        // A reference first: properties beside it only narrow it (`kind` pinned to one
+        // variant), the reference's target describes the value.
+        if let Some(target) = resolve(s, defs) {
+            s = target;
+            continue;
+        }
         if ["properties", "items", "additionalProperties"]
             .iter()
             .any(|k| m.contains_key(*k))
         {
             return Some(s);
-        }
-        if let Some(target) = resolve(s, defs) {
-            s = target;
-            continue;
         }
         let branches = m
             .get("anyOf")

@@ -59,6 +59,34 @@ pub const EXAMPLES: [(&str, &str, bool); 2] = [
     ),
 ];
 
+/// What validation checks beyond the schema: rules that tie one field to another or to the
+/// machine's geometry, which JSON Schema cannot state. (The ranges of single fields are in
+/// the tables, from the schema; the limits of the service at `GET /v1/limits`.) Each entry:
+/// (where, rule). A refusal names the field's JSON pointer either way.
+pub const CROSS_FIELD_RULES: [(&str, &str); 21] = [
+    ("`sampling`", "`interval_s` ≤ `t_end_s`; `t_end_s` ≤ `max_t_end_s`, `interval_s` ≥ `min_interval_s` and `t_end_s / interval_s + 1` ≤ `max_samples` (the limits in force, `GET /v1/limits`)"),
+    ("`direct.step_s`", "`sampling.interval_s` is a whole multiple of it; `t_end_s / step_s` ≤ `max_steps`"),
+    ("`schema_version`", "`\"1.0\"` (the contract this service speaks) when given"),
+    ("`initial`", "every key is one of the model's coordinates (`theta0` … `theta5`, `x1` under the `winkler` ground law; a matrices model's `coordinates`)"),
+    ("`nonlinear`, `criteria.no_tipping`, `criteria.max_lift_m`", "`nonlinear` needs an excavator model; the two criteria need `nonlinear`"),
+    ("`model` (matrices)", "`M`, `F` and `K` are n × n with n the number of `coordinates` (dense: n rows of n; triplets: `rows`, `cols` and `values` of one length, indices below n); M symmetric positive definite, its Cholesky pivots ≥ 1e-12 and its condition number ≤ 1e12; n ≤ `max_dofs`"),
+    ("`cylinders.*`", "`rod_m` < `bore_m`; `c_min_m` < `c_max_m`; `clearance_m` < `bore_m`"),
+    ("`cylinders.*.attachment`", "pins on the two members of the cylinder's joint (boom: L2, L3; stick: L3, L4; bucket: L4, L5), not both on one; `four_bar` for the bucket only, its base and guide pivot on L4 and its bucket pin on L5"),
+    ("`pose_deg`", "at the pose every cylinder's pin-to-pin length lies within [`c_min_m`, `c_max_m`], a four-bar linkage closes (|GK| between the difference and the sum of its links), and each chamber holds oil (a dead volume where the piston is at a stroke end)"),
+    ("`slew`", "either `displacement_m3_per_rad`, or `motor_displacement_m3_per_rad` with `gear_ratio`; exactly one of `damping_nms_per_rad` and `damping_ratio`"),
+    ("`support`", "exactly one of `k_o_n_per_m`, `reaction_modulus_n_per_m3` and `soil` (the latter two need `bearing_length_m`: k_o = E_ro·A1); exactly one of `b_o_ns_per_m` and `damping_modulus_s`"),
+    ("`support.tipping_line_x_m`", "at least half the gauge (not inside the near track's centreline)"),
+    ("`payload.loaded_bucket.mass_kg`", "at least the empty bucket's `members/4/mass_kg`"),
+    ("`oil`", "a `grade`, or both `nu40_cst` and `nu100_cst` with `nu100_cst` < `nu40_cst`, not both; `viscosity_pa_s`, or a `temperature_c` with a grade or custom viscosities; `bulk_modulus_pa`, or a `temperature_c` from 60 to 100 °C (the validity range of the bulk-modulus law)"),
+    ("the assembled machine", "M, F and K finite, M's condition number ≤ 1e12 (a mass, inertia or mass-centre offset out of any physical scale is refused)"),
+    ("`nonlinear` with `relief`", "each cylinder's `relief_pa` (default 34.3 MPa) above its chambers' static pressures at the pose, base pressure included"),
+    ("sweeps: `vary`, `shard`", "each pointer names a field of `base`, every case is a valid run request; the number of cases ≤ `max_sweep_cases` and their cost ≤ `max_sweep_cost`; `shard.index` < `shard.count`"),
+    ("measurements: `series`, `csv`", "`t` increases; every channel has as many values as `t`; the span ≤ `max_t_end_s`, the samples ≤ `max_samples`; `c3` … `c5` within their cylinder's stroke"),
+    ("measurements: `sensor`", "2·`a1_m` ≠ the footprint length L; L is given when the machine has no `bearing_length_m`"),
+    ("critical studies: `coordinate`", "one of the model's coordinates; without it, exactly one coordinate has a non-zero initial rate"),
+    ("every request", "no duplicate keys, no array in place of an object, no unknown field; the body ≤ `max_body_bytes`"),
+];
+
 /// The reference as Markdown, from the request schema and an example request.
 pub fn request_reference() -> String {
     let schema = super::openapi::request_schema();
@@ -124,6 +152,17 @@ fn render(schema: &Value, example: &Value) -> String {
         };
         doc.section(&mut out, &name, node);
     }
+    out.push_str(
+        "## Rules beyond the schema\n\n\
+         The tables state every single field's range as the schema does \
+         (`api/request.schema.json`), so a client can check those before sending. Validation \
+         also checks what ties fields together or to the machine's geometry, which JSON \
+         Schema cannot say; a request that breaks one gets 422 naming the field:\n\n",
+    );
+    for (at, rule) in CROSS_FIELD_RULES {
+        let _ = writeln!(out, "- {at}: {rule}.");
+    }
+    out.push('\n');
     out.push_str("## Examples\n\n");
     for (what, json, _) in EXAMPLES {
         let _ = writeln!(out, "{what}:\n\n```json\n{json}\n```\n");
@@ -539,7 +578,13 @@ fn unit_of(field: &str, s: &Value) -> String {
 
 fn range_of(s: &Value) -> String {
     let mut parts = Vec::new();
-    let num = |k: &str| s.get(k).map(|v| v.to_string());
+    // 1e12 and 1e-15, not 1000000000000.0 and 1e-15.
+    let num = |k: &str| {
+        s.get(k).map(|v| match v.as_f64() {
+            Some(x) if v.is_f64() => crate::error::human(x),
+            _ => v.to_string(),
+        })
+    };
     match (num("minimum"), num("exclusiveMinimum")) {
         (Some(m), _) => parts.push(format!("≥ {m}")),
         (_, Some(m)) => parts.push(format!("> {m}")),
