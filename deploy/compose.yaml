@@ -15,10 +15,10 @@ services:
       - "8080:8080"
     environment:
       EXCAVATOR_DYN_LOG_FORMAT: "json"
-      EXCAVATOR_DYN_MAX_BODY_BYTES: "1048576"
+      EXCAVATOR_DYN_MAX_BODY_BYTES: "8388608"
       EXCAVATOR_DYN_MAX_SAMPLES: "1000000"
-      EXCAVATOR_DYN_MAX_DOFS: "500"
-      EXCAVATOR_DYN_MAX_RUN_MEMORY_BYTES: "167772160"
+      EXCAVATOR_DYN_MAX_DOFS: "20000"
+      EXCAVATOR_DYN_MAX_RUN_MEMORY_BYTES: "268435456"
       EXCAVATOR_DYN_MAX_STEPS: "1000000"
       EXCAVATOR_DYN_MAX_WALL_TIME_S: "60"
       EXCAVATOR_DYN_MAX_CONCURRENT_RUNS: "2"
@@ -59,5 +59,5 @@ services:
           memory: 64M
         limits:
           cpus: "2"
-          memory: 384M
+          memory: 768M
           pids: 256

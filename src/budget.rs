@@ -30,6 +30,31 @@ pub fn assembly_bytes(n: usize) -> usize {
         .saturating_add(64 << 10)
 }
 
+/// Non-zeros of M, F and K of `request` (of `n` DOFs) as sent.
+fn request_nonzeros(request: &RunRequest, n: usize) -> usize {
+    match &request.model {
+        Model::Excavator(_) => 3 * n * n,
+        Model::Matrices(m) => [&m.m, &m.f, &m.k]
+            .iter()
+            .map(|x| nonzeros(x, n))
+            .fold(0usize, usize::saturating_add),
+    }
+}
+
+/// Bytes to validate and assemble `request`: [`assembly_bytes`] while the system keeps
+/// dense copies, its non-zeros (and a few vectors of n) above
+/// [`crate::system::DENSE_COPY_MAX_DOFS`], where it is held sparse only.
+pub fn request_assembly_bytes(request: &RunRequest) -> usize {
+    let n = dofs(request);
+    if n <= crate::system::DENSE_COPY_MAX_DOFS {
+        return assembly_bytes(n);
+    }
+    request_nonzeros(request, n)
+        .saturating_mul(48)
+        .saturating_add(n.saturating_mul(256))
+        .saturating_add(64 << 10)
+}
+
 /// The work of one run of `n` DOFs with `samples` output samples: n³ for its
 /// eigensolution, samples·n² for its sampling.
 pub fn run_cost(n: usize, samples: usize) -> f64 {
@@ -101,13 +126,7 @@ fn nonzeros(m: &Matrix, n: usize) -> usize {
 /// per-sample cost).
 pub fn estimate(request: &RunRequest, limits: &Limits) -> Estimate {
     let n = dofs(request);
-    let nnz = match &request.model {
-        Model::Excavator(_) => 3 * n * n,
-        Model::Matrices(m) => [&m.m, &m.f, &m.k]
-            .iter()
-            .map(|x| nonzeros(x, n))
-            .fold(0usize, usize::saturating_add),
-    };
+    let nnz = request_nonzeros(request, n);
     let samples = request.sampling.count();
     let nf = n as f64;
     let mut per_sample = SAMPLE_SECONDS + SAMPLE_SECONDS_PER_N2 * nf * nf;

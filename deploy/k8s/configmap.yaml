@@ -10,20 +10,22 @@ metadata:
     app.kubernetes.io/name: excavator-dyn
     app.kubernetes.io/component: api
 data:
-  # 1 MiB: the default machine's request is a few KiB; a large matrices model (500 DOFs,
-  # three dense matrices as JSON) fits.
-  EXCAVATOR_DYN_MAX_BODY_BYTES: "1048576"
+  # 8 MiB: the default machine's request is a few KiB; a 20 000-DOF sparse model (M, F,
+  # K as triplets, ~10^5 non-zeros) is ~3.7 MB of JSON.
+  EXCAVATOR_DYN_MAX_BODY_BYTES: "8388608"
   # 10^6 samples: the largest run measured to stream under 64 MiB RSS (README,
   # performance), i.e. within the memory request.
   EXCAVATOR_DYN_MAX_SAMPLES: "1000000"
-  # Dense eigen-analysis of the 2n state matrix grows as n^2 in memory: 500 DOFs keep one
-  # run well inside the 256 Mi container limit (the library default, 2000, does not).
-  EXCAVATOR_DYN_MAX_DOFS: "500"
-  # 160 MiB: the estimated peak of one run (src/budget.rs; a dense run is ~404 n² bytes +
-  # 16 MiB, measured) must leave room for EXCAVATOR_DYN_MAX_CONCURRENT_RUNS (2) of them
-  # and the server (~36 MiB) within the 384 Mi container limit; a run estimated above it,
-  # or above EXCAVATOR_DYN_MAX_WALL_TIME_S, gets 422 before any work.
-  EXCAVATOR_DYN_MAX_RUN_MEMORY_BYTES: "167772160"
+  # 20 000 DOFs: large sparse models go the partial path (the lowest modes, O(nnz + k n)
+  # memory). What a run may cost is held by the estimate below, not by the DOF count: a
+  # dense run (~404 n² bytes) is refused above ~790 DOFs, a 20 000-DOF chain (~170 MiB
+  # estimated, ~12 s) is admitted.
+  EXCAVATOR_DYN_MAX_DOFS: "20000"
+  # 256 MiB: the estimated peak of one run (src/budget.rs) must leave room for
+  # EXCAVATOR_DYN_MAX_CONCURRENT_RUNS (2) of them, the preparation budget (192 MiB) and
+  # the server (~36 MiB) within the 768 Mi container limit; a run estimated above it, or
+  # above EXCAVATOR_DYN_MAX_WALL_TIME_S, gets 422 before any work.
+  EXCAVATOR_DYN_MAX_RUN_MEMORY_BYTES: "268435456"
   EXCAVATOR_DYN_MAX_STEPS: "1000000"
   # The library default, kept visible here; max_samples bounds the output anyway.
   EXCAVATOR_DYN_MAX_T_END_S: "3600"

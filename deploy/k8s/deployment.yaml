@@ -78,16 +78,17 @@ spec:
           # Sized from the README's performance section: a default run takes a few ms of
           # one core, and streaming a 10^6-sample run (EXCAVATOR_DYN_MAX_SAMPLES) stays
           # under 64 MiB RSS. The request is one run's steady state; the limit leaves room
-          # for EXCAVATOR_DYN_MAX_CONCURRENT_RUNS (2) runs at once on their own cores of the
-          # largest model EXCAVATOR_DYN_MAX_DOFS admits: a 500-DOF run peaks at 98 MB, the
-          # server after load holds ~36 MiB, so two such runs need ~230 MB.
+          # for EXCAVATOR_DYN_MAX_CONCURRENT_RUNS (2) runs at once on their own cores at
+          # the largest estimated peak EXCAVATOR_DYN_MAX_RUN_MEMORY_BYTES admits (256 MiB:
+          # a 20 000-DOF sparse run, or a ~790-DOF dense one), the preparation budget
+          # (192 MiB) and the server after load (~36 MiB): ~740 MiB.
           resources:
             requests:
               cpu: 500m
               memory: 64Mi
             limits:
               cpu: "2"
-              memory: 384Mi
+              memory: 768Mi
           securityContext:
             runAsNonRoot: true
             runAsUser: 10001

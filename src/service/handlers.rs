@@ -66,7 +66,7 @@ async fn prepare(state: &AppState, body: Bytes) -> Result<Prepared, ApiError> {
         crate::budget::admit(&request, &limits)?;
         let n = crate::budget::dofs(&request);
         let _assembly = if n <= limits.max_dofs {
-            Some(budget.reserve(crate::budget::assembly_bytes(n))?)
+            Some(budget.reserve(crate::budget::request_assembly_bytes(&request))?)
         } else {
             None // refused by validation before anything of size n is built
         };
