@@ -170,24 +170,19 @@ macro_rules! backend_runner {
                         solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
                     )
                 }
-                DirectMethod::TrBdf2 => {
-                    let tableau = Tableau::<f64>::tr_bdf2();
+                DirectMethod::TrBdf2 | DirectMethod::Esdirk34 => {
+                    let tableau = if settings.method == DirectMethod::TrBdf2 {
+                        Tableau::<f64>::tr_bdf2()
+                    } else {
+                        Tableau::<f64>::esdirk34()
+                    };
                     let mut state = problem
                         .rk_state_and_consistent::<$ls>(&tableau)
                         .map_err(setup)?;
                     start_from_true_rate(&mut state, form, y0, settings, tableau.order());
-                    let solver = problem.tr_bdf2_solver::<$ls>(state).map_err(setup)?;
-                    drive(
-                        solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
-                    )
-                }
-                DirectMethod::Esdirk34 => {
-                    let tableau = Tableau::<f64>::esdirk34();
-                    let mut state = problem
-                        .rk_state_and_consistent::<$ls>(&tableau)
+                    let solver = problem
+                        .sdirk_solver::<$ls, _>(state, tableau)
                         .map_err(setup)?;
-                    start_from_true_rate(&mut state, form, y0, settings, tableau.order());
-                    let solver = problem.esdirk34_solver::<$ls>(state).map_err(setup)?;
                     drive(
                         solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
                     )
@@ -224,7 +219,7 @@ fn start_from_true_rate<V, S>(
     let s = state.as_mut();
     let rate = form.initial_rate(y0);
     s.dy.copy_from(&V::from_slice(&rate, s.dy.context().clone()));
-    *s.h = form.initial_step(y0, settings.rtol, settings.atol, order);
+    *s.h = form.initial_step(y0, &rate, settings.rtol, settings.atol, order);
 }
 
 /// Step the solver to the last sample, emitting every sample it passes (interpolated by the

@@ -162,7 +162,15 @@ impl FirstOrderForm {
     /// The first step for a method of order `order`, by the rule diffsol applies (Hairer,
     /// Nørsett and Wanner I, §II.4) but on the true rates of `initial_rate`, in diffsol's
     /// weighted RMS norm (weights atol + rtol |y0|).
-    pub(super) fn initial_step(&self, y0: &[f64], rtol: f64, atol: f64, order: usize) -> f64 {
+    /// `f0` is `initial_rate(y0)`, which the caller already has.
+    pub(super) fn initial_step(
+        &self,
+        y0: &[f64],
+        f0: &[f64],
+        rtol: f64,
+        atol: f64,
+        order: usize,
+    ) -> f64 {
         let norm = |v: &[f64]| {
             let s: f64 = v
                 .iter()
@@ -171,16 +179,15 @@ impl FirstOrderForm {
                 .sum();
             (s / v.len() as f64).sqrt()
         };
-        let f0 = self.initial_rate(y0);
-        let (d0, d1) = (norm(y0), norm(&f0));
+        let (d0, d1) = (norm(y0), norm(f0));
         let h0 = if d0 < 1e-5 || d1 < 1e-5 {
             1e-6
         } else {
             0.01 * d0 / d1
         };
-        let y1: Vec<f64> = y0.iter().zip(&f0).map(|(y, f)| y + h0 * f).collect();
+        let y1: Vec<f64> = y0.iter().zip(f0).map(|(y, f)| y + h0 * f).collect();
         let f1 = self.initial_rate(&y1);
-        let df: Vec<f64> = f1.iter().zip(&f0).map(|(a, b)| a - b).collect();
+        let df: Vec<f64> = f1.iter().zip(f0).map(|(a, b)| a - b).collect();
         let d2 = norm(&df) / h0;
         let max_d = d1.max(d2);
         let h1 = if max_d < 1e-15 {
