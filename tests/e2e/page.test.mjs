@@ -164,6 +164,8 @@ before(async () => {
     }
   });
   page.on("pageerror", (e) => consoleErrors.push(`page error: ${e.message}`));
+  // Kept after the run (CI keeps this one path): this run's artifacts only.
+  rmSync(output, { recursive: true, force: true });
   mkdirSync(output, { recursive: true });
 });
 
