@@ -495,7 +495,7 @@ async function start() {
       [b.label === a.label ? `${b.label} (2)` : b.label, b.request],
     ]),
   });
-  new Sweep({ request: () => (syncFromEditor() ? state.request : null), busy: () => Boolean(state.abort) });
+  new Sweep({ request: () => (syncFromEditor() ? state.request : null), current: () => state.request, busy: () => Boolean(state.abort) });
   $("curl").textContent = curlCommand(location.origin);
 
   $("form").addEventListener("submit", onRun);

@@ -438,3 +438,32 @@ export function decodeRequest(text) {
   const bytes = Uint8Array.from(bin, (c) => c.charCodeAt(0));
   return JSON.parse(new TextDecoder().decode(bytes));
 }
+
+// ---------------------------------------------------------------- sweeps
+
+/**
+ * Where a swept payload sits, and what the page says about it: the request's own point
+ * mass keeps its point; otherwise the bucket's mass centre (members/4 t_m).
+ */
+export function payloadPoint(request) {
+  const model = request?.model ?? {};
+  const own = model.payload?.point_mass;
+  if (own && Array.isArray(own.at_m)) return { at: own.at_m.slice(), from: "the request's payload point" };
+  const t = model.members?.[4]?.t_m;
+  const at = Array.isArray(t) ? t.slice() : [0, 0];
+  const replaced = model.payload?.loaded_bucket ? "; the request's loaded bucket is replaced by the empty bucket" : "";
+  return { at, from: `the bucket's mass centre${replaced}` };
+}
+
+/** The `/model/payload` of each case: null at 0 kg, else a point mass at `at`. */
+export function payloadValues(masses, at) {
+  return masses.map((m) => (m > 0 ? { point_mass: { mass_kg: m, at_m: at.slice() } } : null));
+}
+
+/** The payload mass of a case's `/model/payload` value [kg]. */
+export const payloadMass = (v) => (v && v.point_mass ? Number(v.point_mass.mass_kg) : 0);
+
+/** `steps` evenly spaced values from `from` to `to`, both included (as the service spaces them). */
+export function spaced(from, to, steps) {
+  return Array.from({ length: steps }, (_, i) => (steps === 1 ? from : from + ((to - from) * i) / (steps - 1)));
+}

@@ -1,11 +1,13 @@
 // A sweep in the page: one field of the form's request over a range (POST /v1/sweeps),
 // its indicators plotted against the field as the cases arrive (they finish in any
-// order; each carries its index and value).
+// order; each carries its index and value). Besides the form's fields, the payload's mass:
+// a point mass in the bucket (docs/request.md, Payload), at the request's own payload
+// point or, where the machine carries none, at the bucket's mass centre.
 
 /* global uPlot */
 
 import { FIELDS, OIL } from "./fields.js";
-import { getAt, setAt, fmt } from "./lib.js";
+import { getAt, setAt, fmt, payloadPoint, payloadValues, payloadMass, spaced } from "./lib.js";
 import { $, el, hook } from "./dom.js";
 import { streamNdjson } from "./stream.js";
 
@@ -18,12 +20,25 @@ export const SWEEPABLE = [
   ["initial-theta3-rate", -0.5, -3, 6],
 ].map(([id, from, to, steps]) => ({ field: FIELDS.find((f) => f.id === id), from, to, steps }));
 
+/**
+ * The payload's mass, swept as the whole `/model/payload` (a point mass of `mass_kg` at
+ * `at_m` in the bucket's frame from O5; none at 0 kg, since a point mass is positive).
+ */
+export const PAYLOAD = {
+  field: { id: "payload-mass", label: "Payload mass", unit: "kg", pointer: "/model/payload", scale: 1 },
+  from: 0,
+  to: 1000,
+  steps: 5,
+};
+SWEEPABLE.push(PAYLOAD);
+
 /** Indicators a case gives: [key, label with unit, value from the case]. */
 export const INDICATORS = [
   ["damping", "damping time θ3 [s]", (c) => c.summary.coordinates?.theta3?.damping_time_s],
   ["period", "period θ3 [s]", (c) => c.summary.coordinates?.theta3?.period_s],
   ["margin", "dynamic margin R_min / R_static [–]", (c) => c.summary.stability?.margin],
   ["far-min", "far-track minimum [kN]", (c) => (c.summary.stability ? c.summary.stability.far_track_min_n / 1000 : null)],
+  ["far-static", "far-track reaction at rest [kN]", (c) => (c.summary.stability?.far_track_static_n != null ? c.summary.stability.far_track_static_n / 1000 : null)],
   [
     "critical-rate",
     "boom rate to lift-off, linear [rad/s]",
@@ -36,8 +51,10 @@ export const INDICATORS = [
 ];
 
 export class Sweep {
-  constructor({ request, busy }) {
-    this.request = request;
+  constructor({ request, current, busy }) {
+    this.request = request; // the form's request, brought up to date from the editor
+    this.current = current; // the request as last parsed (no side effect)
+    this.xOf = () => 0;
     this.busy = busy;
     this.cases = [];
     this.chart = null;
@@ -68,6 +85,19 @@ export class Sweep {
     $("sweep-steps").value = String(s.steps);
     $("sweep-unit-from").textContent = `[${s.field.unit}]`;
     $("sweep-unit-to").textContent = `[${s.field.unit}]`;
+    this.note();
+  }
+
+  /** Under the form: where a swept payload sits (the form's machine may change). */
+  note() {
+    const note = $("sweep-note");
+    if (this.spec() !== PAYLOAD) {
+      note.hidden = true;
+      return;
+    }
+    const { at, from } = payloadPoint(this.current());
+    note.textContent = `The payload is a point mass in the bucket at (x ${fmt(at[0], 3)} m, z ${fmt(at[1], 3)} m) in the bucket's frame from O5, ${from}; 0 kg is no payload.`;
+    note.hidden = false;
   }
 
   size() {
@@ -93,14 +123,21 @@ export class Sweep {
       const oil = getAt(request, OIL.pointer) ?? {};
       setAt(request, OIL.pointer, OIL.convert(oil, "temperature", { ...oil, temperature_c: from }));
     }
-    const body = {
-      base: request,
-      vary: { [s.field.pointer]: { from: from / scale, to: to / scale, steps } },
-    };
+    let vary = { from: from / scale, to: to / scale, steps };
+    if (s === PAYLOAD) {
+      if (from < 0 || to < 0) {
+        status.textContent = "A payload mass is 0 kg (none) or more.";
+        return;
+      }
+      this.note();
+      vary = payloadValues(spaced(from, to, steps), payloadPoint(request).at);
+    }
+    const body = { base: request, vary: { [s.field.pointer]: vary } };
     this.cases = [];
     this.base = request;
     this.pointer = s.field.pointer;
     this.scale = scale;
+    this.xOf = s === PAYLOAD ? (c) => payloadMass(c.values[this.pointer]) : (c) => Number(c.values[this.pointer]) * scale;
     this.unit = s.field.unit;
     this.label = s.field.label;
     this.total = steps;
@@ -143,7 +180,7 @@ export class Sweep {
   plot() {
     const [key, label, value] = INDICATORS.find(([k]) => k === $("sweep-indicator").value) ?? INDICATORS[0];
     const rows = this.cases
-      .map((c) => [Number(c.values[this.pointer]) * this.scale, value(c, this.base)])
+      .map((c) => [this.xOf(c), value(c, this.base)])
       .sort((a, b) => a[0] - b[0]);
     const data = [rows.map((r) => r[0]), rows.map((r) => (r[1] == null ? null : r[1]))];
     hook.sweepPoints = rows;
@@ -185,12 +222,12 @@ export class Sweep {
             {},
             ...this.cases
               .slice()
-              .sort((a, b) => a.values[this.pointer] - b.values[this.pointer])
+              .sort((a, b) => this.xOf(a) - this.xOf(b))
               .map((c) =>
                 el(
                   "tr",
                   {},
-                  el("th", { scope: "row", text: fmt(Number(c.values[this.pointer]) * this.scale, 5) }),
+                  el("th", { scope: "row", text: fmt(this.xOf(c), 5) }),
                   ...INDICATORS.map(([, , v]) => el("td", { text: fmt(v(c, this.base), 4) })),
                 ),
               ),

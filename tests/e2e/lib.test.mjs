@@ -24,6 +24,10 @@ import {
   plausibility,
   encodeRequest,
   decodeRequest,
+  payloadPoint,
+  payloadValues,
+  payloadMass,
+  spaced,
 } from "../../web/lib.js";
 import { chainOf, drawing } from "../../web/kinematics.js";
 import { FIELDS, OIL } from "../../web/fields.js";
@@ -260,4 +264,23 @@ test("every form field has a unique id and pointer; oil ways convert both ways",
     grade: "VG68",
     temperature_c: 85,
   });
+});
+
+test("a payload sweep: a point mass at the request's point or the bucket's mass centre; none at 0 kg", () => {
+  const bucket = { s_m: [1.34, 0], t_m: [0.6, 0.25], mass_kg: 540, j_y_kg_m2: 150, j_z_kg_m2: 150 };
+  const members = [{}, {}, {}, {}, bucket];
+  assert.deepEqual(payloadPoint({ model: { members } }).at, [0.6, 0.25]);
+  assert.match(payloadPoint({ model: { members } }).from, /bucket's mass centre$/);
+  const own = { model: { members, payload: { point_mass: { mass_kg: 800, at_m: [0.9, 0.1] } } } };
+  assert.deepEqual(payloadPoint(own).at, [0.9, 0.1]);
+  const loaded = { model: { members, payload: { loaded_bucket: { mass_kg: 1540, t_m: [0.62, 0.12], j_y_kg_m2: 450, j_z_kg_m2: 450 } } } };
+  assert.deepEqual(payloadPoint(loaded).at, [0.6, 0.25]);
+  assert.match(payloadPoint(loaded).from, /loaded bucket is replaced/);
+  const masses = spaced(0, 1000, 3);
+  assert.deepEqual(masses, [0, 500, 1000]);
+  const values = payloadValues(masses, [0.6, 0.25]);
+  assert.deepEqual(values, [null, { point_mass: { mass_kg: 500, at_m: [0.6, 0.25] } }, { point_mass: { mass_kg: 1000, at_m: [0.6, 0.25] } }]);
+  assert.notEqual(values[1].point_mass.at_m, values[2].point_mass.at_m, "each case its own array");
+  assert.deepEqual(values.map(payloadMass), [0, 500, 1000]);
+  assert.deepEqual(spaced(5, 5, 1), [5]);
 });

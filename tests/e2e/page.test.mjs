@@ -666,6 +666,52 @@ test("a sweep in the page streams its cases into a plot", { timeout: 3 * RUN_TIM
   await page.locator(".sweep").screenshot({ path: join(output, "sweep.png") });
 });
 
+test("a payload sweep: 0, 500 and 1000 kg in the bucket; the boom mode slows and the far track unloads", { timeout: 3 * RUN_TIMEOUT }, async () => {
+  await page.selectOption("#sweep-field", "payload-mass");
+  // The page says where the payload sits: the default machine carries none.
+  const note = await page.textContent("#sweep-note");
+  assert.ok(await page.isVisible("#sweep-note"), "the payload's position is stated");
+  const request = JSON.parse(await page.inputValue("#editor"));
+  assert.equal(request.model.payload ?? null, null, "the default machine carries no payload");
+  const [x, z] = request.model.members[4].t_m;
+  assert.ok(note.includes(`x ${x} m, z ${z} m`) && /bucket's mass centre/.test(note) && /0 kg is no payload/.test(note), note);
+  assert.match(await page.textContent("#sweep-unit-from"), /\[kg\]/);
+  await page.fill("#sweep-from", "0");
+  await page.fill("#sweep-to", "1000");
+  await page.fill("#sweep-steps", "3");
+  await page.selectOption("#sweep-indicator", "period");
+  await page.click("#sweep-run");
+  await page.waitForFunction(() => window.__excavator.sweep?.state === "done", null, { timeout: 3 * RUN_TIMEOUT });
+  let h = await hook();
+  assert.equal(h.sweep.cases, 3);
+  assert.deepEqual(
+    h.sweepPoints.map((p) => p[0]),
+    [0, 500, 1000],
+  );
+  // The same sweep straight from the API: the page plots its numbers.
+  const vary = [null, 500, 1000].map((m) => (m ? { point_mass: { mass_kg: m, at_m: [x, z] } } : null));
+  const cases = (await apiEvents("/v1/sweeps", { base: request, vary: { "/model/payload": vary } }))
+    .filter((e) => e.event === "case")
+    .sort((a, b) => a.index - b.index);
+  assert.deepEqual(
+    h.sweepPoints.map((p) => p[1]),
+    cases.map((c) => c.summary.coordinates.theta3.period_s),
+  );
+  // More mass on the same stiffness: the boom mode's period grows with the payload.
+  const period = h.sweepPoints.map((p) => p[1]);
+  assert.ok(period[0] < period[1] && period[1] < period[2], `period θ3 against payload: ${period}`);
+  // Statics: the load ahead of the near track takes weight off the far track.
+  await page.selectOption("#sweep-indicator", "far-static");
+  h = await hook();
+  const farStatic = h.sweepPoints.map((p) => p[1]);
+  assert.ok(farStatic[0] > farStatic[1] && farStatic[1] > farStatic[2], `far-track reaction at rest against payload: ${farStatic} kN`);
+  assert.equal(await page.locator("#sweep-table tbody tr").count(), 3);
+  console.log(`# payload sweep 0/500/1000 kg: period θ3 ${period.map((v) => v.toFixed(3)).join(" / ")} s, far track at rest ${farStatic.map((v) => v.toFixed(1)).join(" / ")} kN`);
+  await page.locator(".sweep").screenshot({ path: join(output, "sweep-payload.png") });
+  await page.selectOption("#sweep-field", "oil-temperature");
+  assert.equal(await page.isVisible("#sweep-note"), false);
+});
+
 test("run history: finished runs are kept and any two can be compared", { timeout: 2 * RUN_TIMEOUT }, async () => {
   const h = await hook();
   assert.ok(h.history.length >= 3, `history: ${h.history.length}`);
