@@ -11,7 +11,7 @@ import { state, shownRuns } from "./state.js";
 import { Run, nextRunNumber } from "./run.js";
 import { buildForm, fillForm, syncFromEditor, setRequest, remembered, forget } from "./form.js";
 import { clearProblems, showProblem, problemOf, cancelValidate, whereErrorsAre } from "./problems.js";
-import { TimePlot, RUN_COLOURS, LIFT_OFF_COLOUR, STATIC_COLOUR, setZoom } from "./plots.js";
+import { TimePlot, RUN_COLOURS, LIFT_OFF_COLOUR, STATIC_COLOUR, MAX_POINTS, setZoom } from "./plots.js";
 import { drawTables } from "./tables.js";
 import { MachineView } from "./machine.js";
 import { History } from "./history.js";
@@ -282,15 +282,23 @@ async function onCritical() {
 
 // ------------------------------------------------------------------ drawing
 
-// A frame per batch while a run is small; a large run redraws at most every 250 ms (the
-// plots decimate, but finding each bucket's extremes still reads every sample).
+// A frame per batch while a run is small. While a large run (one the plots decimate)
+// streams, a frame redraws one plot only, the next in turn, and frames come at most every
+// LARGE_FRAME_MS: each of the five plots, the machine and the tables is redrawn every
+// 7 × 40 ms, and no frame does the work of all of them.
+const LARGE_FRAME_MS = 40;
 let lastDraw = 0;
 let pendingDraw = 0;
+let turn = 0; // the plot a large run's next frame redraws
+
+/** Whether runs are streaming and the plots decimate them (a frame then redraws one plot). */
+function streamingLarge() {
+  return Boolean(state.abort) && shownRuns().some((r) => Math.max(r.expected, r.planned) > MAX_POINTS);
+}
 
 export function schedule() {
   if (frame || pendingDraw) return;
-  const n = state.current?.t.length ?? 0;
-  const wait = n > 100_000 ? 250 - (performance.now() - lastDraw) : 0;
+  const wait = streamingLarge() ? LARGE_FRAME_MS - (performance.now() - lastDraw) : 0;
   if (wait > 0) {
     pendingDraw = setTimeout(() => {
       pendingDraw = 0;
@@ -326,6 +334,54 @@ function fillPlotChoices() {
   }
 }
 
+/** Redraw one plot: `slot` a coordinate plot's index or "far" (the reactions). */
+function drawPlot(slot, runs, xMax, colours) {
+  if (slot === "far") {
+    const which = choice.reactions ?? "far";
+    const tracks = which === "both" ? ["far", "near"] : [which];
+    plots.far.title = which === "both" ? "Track reactions" : `${which === "far" ? "Far" : "Near"}-track reaction`;
+    plots.far.show(
+      runs.map((r, k) => {
+        const lines = [];
+        for (const tr of tracks) {
+          const dash = tr === "near" ? [10, 3, 2, 3] : undefined;
+          lines.push({ name: `${tr} track linear`, values: r.series(`reaction:${tr}`), colour: colours[k].exact, dash });
+          if (r.hasNonlinear) lines.push({ name: `${tr} track nonlinear`, values: r.series(`reaction:nl-${tr}`), colour: colours[k].nonlinear, width: 2, dash });
+          const st = tr === "far" ? r.farStatic() : r.nearStatic();
+          if (st !== null) lines.push({ name: `${tr} static`, constant: st / 1000, dash: [2, 3], width: 1.5, colour: STATIC_COLOUR });
+        }
+        if (k === 0) lines.push({ name: "lift-off (R = 0)", constant: 0, colour: LIFT_OFF_COLOUR, width: 1.5, shared: true });
+        return { id: r.id, label: runs.length > 1 ? r.label : "", t: r.t, interval: r.interval, expected: r.expected, lines };
+      }),
+      xMax,
+    );
+    return;
+  }
+  const name = choice[slot];
+  const { unit } = runs[0]?.unitOf(name) ?? displayUnit(name === "theta0" || name === "x1" ? "m" : "rad");
+  const plot = plots[slot];
+  plot.title = COORDINATE_NAMES[name] ?? name;
+  plot.yLabel = `${name} [${unit}]`;
+  const caption = `${COORDINATE_NAMES[name] ?? name} [${unit}]`;
+  const cap = $(`cap-${slot + 1}`);
+  if (cap.textContent !== caption) cap.textContent = caption;
+  plot.show(
+    runs.map((r, k) => ({
+      id: r.id,
+      label: runs.length > 1 ? r.label : "",
+      t: r.t,
+      interval: r.interval,
+      expected: r.expected,
+      lines: [
+        { name: `${name} exact`, values: r.series(`exact:${name}`), colour: colours[k].exact },
+        ...(r.hasDirect ? [{ name: `${name} direct`, values: r.series(`direct:${name}`), dash: [6, 4], colour: colours[k].direct }] : []),
+        ...(r.hasNonlinear && name !== "theta2" ? [{ name: `${name} nonlinear`, values: r.series(`nonlinear:${name}`), colour: colours[k].nonlinear, width: 2 }] : []),
+      ],
+    })),
+    xMax,
+  );
+}
+
 function draw() {
   frame = 0;
   const t0 = performance.now();
@@ -334,50 +390,35 @@ function draw() {
   const xMax = Math.max(0, ...runs.map((r) => r.tEnd || r.t[r.t.length - 1] || 0)) || getAt(state.request ?? {}, "/sampling/t_end_s") || 10;
   const colours = runs.map((r, k) => RUN_COLOURS[k % RUN_COLOURS.length]);
   fillPlotChoices();
-  for (const slot of PLOTTED.keys()) {
-    const name = choice[slot];
-    const { unit } = runs[0]?.unitOf(name) ?? displayUnit(name === "theta0" || name === "x1" ? "m" : "rad");
-    const plot = plots[slot];
-    plot.title = COORDINATE_NAMES[name] ?? name;
-    plot.yLabel = `${name} [${unit}]`;
-    $(`cap-${slot + 1}`).textContent = `${COORDINATE_NAMES[name] ?? name} [${unit}]`;
-    plot.show(
-      runs.map((r, k) => ({
-        id: r.id,
-        label: runs.length > 1 ? r.label : "",
-        t: r.t,
-        interval: r.interval,
-        expected: r.expected,
-        lines: [
-          { name: `${name} exact`, values: r.series(`exact:${name}`), colour: colours[k].exact },
-          ...(r.hasDirect ? [{ name: `${name} direct`, values: r.series(`direct:${name}`), dash: [6, 4], colour: colours[k].direct }] : []),
-          ...(r.hasNonlinear && name !== "theta2" ? [{ name: `${name} nonlinear`, values: r.series(`nonlinear:${name}`), colour: colours[k].nonlinear, width: 2 }] : []),
-        ],
-      })),
-      xMax,
-    );
-  }
-  const which = choice.reactions ?? "far";
-  const tracks = which === "both" ? ["far", "near"] : [which];
-  plots.far.title = which === "both" ? "Track reactions" : `${which === "far" ? "Far" : "Near"}-track reaction`;
-  plots.far.show(
-    runs.map((r, k) => {
-      const lines = [];
-      for (const tr of tracks) {
-        const dash = tr === "near" ? [10, 3, 2, 3] : undefined;
-        lines.push({ name: `${tr} track linear`, values: r.series(`reaction:${tr}`), colour: colours[k].exact, dash });
-        if (r.hasNonlinear) lines.push({ name: `${tr} track nonlinear`, values: r.series(`reaction:nl-${tr}`), colour: colours[k].nonlinear, width: 2, dash });
-        const st = tr === "far" ? r.farStatic() : r.nearStatic();
-        if (st !== null) lines.push({ name: `${tr} static`, constant: st / 1000, dash: [2, 3], width: 1.5, colour: STATIC_COLOUR });
-      }
-      if (k === 0) lines.push({ name: "lift-off (R = 0)", constant: 0, colour: LIFT_OFF_COLOUR, width: 1.5, shared: true });
-      return { id: r.id, label: runs.length > 1 ? r.label : "", t: r.t, interval: r.interval, expected: r.expected, lines };
-    }),
-    xMax,
-  );
+  // A large run's frame redraws one of these in turn (the drawing of the machine and the
+  // tables too).
+  const slots = [...PLOTTED.keys(), "far", "machine", "tables"];
+  const large = streamingLarge();
+  const redrawn = large ? [slots[turn++ % slots.length]] : slots;
   const cur = state.current ?? runs[runs.length - 1];
-  machine.setRequest(cur?.request ?? state.request);
-  machine.setRun(cur ?? null);
+  for (const slot of redrawn) {
+    const ts = performance.now();
+    if (slot === "machine") {
+      machine.setRequest(cur?.request ?? state.request);
+      machine.setRun(cur ?? null);
+    } else if (slot === "tables") {
+      if (tablesDirty) {
+        tablesDirty = false;
+        drawTables(runs);
+      }
+    } else drawPlot(slot, runs, xMax, colours);
+    const slotMs = (hook.timings.slotMsMax ??= {}); // the longest redraw of each, for the benchmark
+    slotMs[slot] = Math.max(slotMs[slot] ?? 0, performance.now() - ts);
+  }
+  if (large && plots[redrawn[0]]) {
+    // What a frame of a large run costs, in work rather than time (for the test).
+    const p = plots[redrawn[0]];
+    const t = hook.timings;
+    t.largeFrames = (t.largeFrames ?? 0) + 1;
+    t.largePlotsPerFrameMax = Math.max(t.largePlotsPerFrameMax ?? 0, redrawn.length);
+    t.largePointsPerFrameMax = Math.max(t.largePointsPerFrameMax ?? 0, p.drawn * Math.max(1, p.strokes.length));
+    t.largeWidthMax = Math.max(t.largeWidthMax ?? 0, p.size().width);
+  }
   hook.samplesExpected = cur?.expected ?? 0;
   hook.samplesReceived = cur?.t.length ?? 0;
   hook.samplesPlotted = plots[0].points;
@@ -392,11 +433,8 @@ function draw() {
     hasNonlinear: r.hasNonlinear,
   }));
   drawProgress(cur);
-  if (tablesDirty) {
-    tablesDirty = false;
-    drawTables(runs);
-  }
   const ms = performance.now() - t0;
+  if (large) hook.timings.largeDrawMsMax = Math.max(hook.timings.largeDrawMsMax ?? 0, ms);
   hook.timings.drawMs = ms;
   hook.timings.drawMsMax = Math.max(hook.timings.drawMsMax ?? 0, ms);
   hook.timings.draws = (hook.timings.draws ?? 0) + 1;
@@ -541,6 +579,9 @@ async function start() {
             runs: p.runCount,
             strokes: p.strokes,
             drawn: p.drawn,
+            width: p.size().width,
+            decimated: Boolean(p.decimated),
+            range: p.drawnRange(),
             title: p.title,
             xTicks: p.xTicks(),
             x: p.chart ? [p.chart.scales.x.min, p.chart.scales.x.max] : null,

@@ -228,6 +228,7 @@ export class MachineView {
     const chain = this.chain;
     if (!chain) {
       this.svg.replaceChildren(svg("text", { x: 10, y: 20, text: "Not an excavator model: nothing to draw." }));
+      this.drawnSpecs = null;
       this.caption.textContent = "";
       return;
     }
@@ -286,6 +287,8 @@ export class MachineView {
   draw(d, st, factor) {
     const { x0, x1, z0, z1 } = this.viewBox();
     const P = (p) => `${p[0].toFixed(4)},${(-p[1]).toFixed(4)}`;
+    // Element specs, put in the SVG by patch (the same elements each frame).
+    const svg = (tag, attrs) => ({ tag, attrs });
     const line = (a, b, cls, extra = {}) => svg("line", { x1: a[0], y1: -a[1], x2: b[0], y2: -b[1], class: cls, ...extra });
     const poly = (pts, cls) => svg("polygon", { points: pts.map(P).join(" "), class: cls });
     const pin = (p, cls = "pin") => svg("circle", { cx: p[0], cy: -p[1], r: 0.07, class: cls });
@@ -357,6 +360,33 @@ export class MachineView {
       );
     }
     this.svg.setAttribute("viewBox", `${x0} ${-z1} ${x1 - x0} ${z1 - z0}`);
-    this.svg.replaceChildren(...g);
+    this.patch(g);
+  }
+
+  /**
+   * Put the drawing's elements ([{tag, attrs}]) in the SVG. While they are the same
+   * elements as last time (a run streaming, Play), only the attributes that changed are
+   * set: no element is made or dropped per frame.
+   */
+  patch(specs) {
+    const kids = this.svg.children;
+    const same = this.drawnSpecs && kids.length === specs.length && specs.every((s, i) => kids[i].tagName === s.tag);
+    if (!same) {
+      this.svg.replaceChildren(...specs.map((s) => svg(s.tag, s.attrs)));
+      this.drawnSpecs = specs.map((s) => s.attrs);
+      return;
+    }
+    specs.forEach(({ attrs }, i) => {
+      const e = kids[i];
+      const prev = this.drawnSpecs[i];
+      for (const [k, v] of Object.entries(attrs)) {
+        if (prev[k] === v) continue;
+        if (v === undefined || v === null || v === false) e.removeAttribute(k);
+        else if (k === "text") e.textContent = v;
+        else e.setAttribute(k, String(v));
+      }
+      for (const k of Object.keys(prev)) if (!(k in attrs)) e.removeAttribute(k);
+      this.drawnSpecs[i] = attrs;
+    });
   }
 }

@@ -2,7 +2,10 @@
 //
 // A plot shows one or more runs; each run contributes lines (exact, direct, nonlinear, …)
 // in the run's colours. The chart is rebuilt only when the set of lines changes; new
-// samples go through setData, which the page calls at most once per animation frame.
+// samples go through setData, which the page calls at most once per animation frame (and
+// while a large run streams, for one plot per frame in turn). Beyond MAX_POINTS samples a
+// plot draws its pixel decimation (two points per pixel column), kept up to date with the
+// new samples only.
 //
 // Every plot of the page shares one time axis: drag across any plot to zoom all of them,
 // double-click (or "Reset zoom") to see the whole run again; the cursor is shared too.
@@ -25,43 +28,120 @@ export const RUN_COLOURS = [
 export const LIFT_OFF_COLOUR = "#000000";
 export const STATIC_COLOUR = "#6b7885";
 
-/** Beyond this many samples a plot draws a decimated copy (every bucket's extremes). */
+/**
+ * Beyond this many samples a plot draws a decimated copy: one bucket per pixel column of
+ * the plot, each bucket drawn as two points, its lowest and highest value of every line
+ * (in the order they came), so no peak is lost and a plot draws at most 2 × its width in
+ * points however long the run.
+ */
 export const MAX_POINTS = 6000;
 
 /**
- * The samples a decimated plot keeps: per bucket of consecutive samples its first, and
- * the lowest and highest of every line (so no peak is lost), in time order.
+ * Pixel decimation of lines over [x0, x1] in `buckets` buckets of equal time. Bucket b is
+ * drawn at two times, b + ¼ and b + ¾ of a bucket, every line taking its bucket's extremes
+ * there (null where it has no sample in the bucket). Brought up to date incrementally: a
+ * column reads only the samples added since its last call, and writes only the buckets
+ * they fall in; the arrays handed out are the same arrays each time (no allocation per
+ * redraw). Runs on other time grids fall in the same buckets, so they share the x column.
  */
-/** Samples per bucket so that `total` samples of `lines` lines draw about MAX_POINTS. */
-export function bucketSize(total, lines) {
-  return Math.max(1, Math.ceil(total / Math.max(1, Math.floor(MAX_POINTS / (1 + 2 * Math.max(1, lines))))));
-}
-
-/** The samples a bucket [s, e) keeps: its ends and every line's lowest and highest. */
-export function bucketKeep(cols, s, e) {
-  const bucket = new Set([s, e - 1]);
-  for (const v of cols) {
-    let lo = -1;
-    let hi = -1;
-    for (let i = s; i < e; i++) {
-      const y = v[i];
-      if (y == null) continue;
-      if (lo < 0 || y < v[lo]) lo = i;
-      if (hi < 0 || y > v[hi]) hi = i;
+export class Decimation {
+  constructor(buckets, x0, x1) {
+    this.buckets = Math.max(1, Math.floor(buckets));
+    this.x0 = x0;
+    this.x1 = x1;
+    const w = (x1 - x0) / this.buckets;
+    this.x = new Array(2 * this.buckets);
+    for (let b = 0; b < this.buckets; b++) {
+      this.x[2 * b] = x0 + (b + 0.25) * w;
+      this.x[2 * b + 1] = x0 + (b + 0.75) * w;
     }
-    if (lo >= 0) bucket.add(lo).add(hi);
+    this.lines = new Map();
+    this.used = new Set();
+    this.read = 0; // samples read by the last update (all columns)
   }
-  return [...bucket].sort((a, b) => a - b);
-}
 
-/** Every bucket's kept samples, in time order (the whole series at once). */
-export function decimation(data) {
-  const n = data[0].length;
-  const cols = data.slice(1).filter((c) => c.constant === undefined);
-  const per = bucketSize(n, cols.length);
-  const keep = [];
-  for (let s = 0; s < n; s += per) keep.push(...bucketKeep(cols, s, Math.min(n, s + per)));
-  return keep;
+  /** Whether this decimation is the one for `buckets` over [x0, x1]. */
+  fits(buckets, x0, x1) {
+    return this.buckets === Math.max(1, Math.floor(buckets)) && this.x0 === x0 && this.x1 === x1;
+  }
+
+  /**
+   * The drawn column of one line: `t` its times, `values` its values (null or NaN where
+   * none), both growing; `key` names the line between calls.
+   */
+  column(key, t, values) {
+    this.used.add(key);
+    const B = this.buckets;
+    let s = this.lines.get(key);
+    const n = Math.min(t.length, values.length);
+    if (!s || s.t !== t || s.values !== values || s.done > n) {
+      s = {
+        t,
+        values,
+        done: 0,
+        lo: new Float64Array(B).fill(Infinity),
+        hi: new Float64Array(B).fill(-Infinity),
+        loAt: new Float64Array(B),
+        hiAt: new Float64Array(B),
+        out: new Array(2 * B).fill(null),
+      };
+      this.lines.set(key, s);
+    }
+    const { lo, hi, loAt, hiAt, out } = s;
+    const x0 = this.x0;
+    const x1 = this.x1;
+    const scale = B / (x1 - x0);
+    let first = B;
+    let last = -1;
+    for (let k = s.done; k < n; k++) {
+      const y = values[k];
+      if (y === null || y === undefined || y !== y) continue;
+      const tk = t[k];
+      if (tk < x0 || tk > x1) continue;
+      let b = Math.floor((tk - x0) * scale);
+      if (b >= B) b = B - 1;
+      if (y < lo[b]) {
+        lo[b] = y;
+        loAt[b] = k;
+      }
+      if (y > hi[b]) {
+        hi[b] = y;
+        hiAt[b] = k;
+      }
+      if (b < first) first = b;
+      if (b > last) last = b;
+    }
+    this.read += n - s.done;
+    s.done = n;
+    for (let b = first; b <= last; b++) {
+      if (lo[b] > hi[b]) continue; // no sample in this bucket
+      const lowFirst = loAt[b] <= hiAt[b];
+      out[2 * b] = lowFirst ? lo[b] : hi[b];
+      out[2 * b + 1] = lowFirst ? hi[b] : lo[b];
+    }
+    return out;
+  }
+
+  /** A horizontal line at `value`, as a column. */
+  constant(key, value) {
+    this.used.add(key);
+    let s = this.lines.get(key);
+    if (!s || s.value !== value) {
+      s = { value, out: new Array(2 * this.buckets).fill(value) };
+      this.lines.set(key, s);
+    }
+    return s.out;
+  }
+
+  /** Start an update: the lines not asked for until `end` are dropped then. */
+  begin() {
+    this.used.clear();
+    this.read = 0;
+  }
+
+  end() {
+    for (const key of this.lines.keys()) if (!this.used.has(key)) this.lines.delete(key);
+  }
 }
 
 function heightFor(width) {
@@ -96,21 +176,32 @@ export class TimePlot {
     this.runCount = 0;
     this.xMax = 1;
     this.strokes = [];
-    this.drawn = 0;
-    this.observer = new ResizeObserver(() => this.resize());
+    this.drawn = 0; // points handed to uPlot per line at the last redraw
+    this.read = 0; // samples read to make them
+    this.decimated = null; // the Decimation while the runs shown are large
+    this.runs = null;
+    this.lines = null;
+    this.width = 0; // the element's width as the ResizeObserver last saw it (no layout read per frame)
+    this.observer = new ResizeObserver((entries) => {
+      this.width = Math.floor(entries[entries.length - 1].contentRect.width);
+      this.resize();
+    });
     this.observer.observe(el);
     group.plots.add(this);
   }
 
   size() {
-    const width = Math.max(240, Math.floor(this.el.clientWidth));
+    const width = Math.max(240, this.width || Math.floor(this.el.clientWidth));
     return { width, height: heightFor(width) };
   }
 
   resize() {
     if (!this.chart) return;
     const s = this.size();
-    if (s.width !== this.chart.width || s.height !== this.chart.height) this.chart.setSize(s);
+    if (s.width !== this.chart.width || s.height !== this.chart.height) {
+      this.chart.setSize(s);
+      this.redecimate();
+    }
   }
 
   /** The x range shown: the zoom, or [0, the end of the longest run]. */
@@ -120,6 +211,7 @@ export class TimePlot {
 
   applyZoom() {
     if (!this.chart) return;
+    if (this.redecimate()) return; // the decimation follows the range shown
     const [min, max] = this.xRange();
     this.chart.setScale("x", { min, max });
   }
@@ -140,7 +232,7 @@ export class TimePlot {
       this.xMax,
       lines.map(({ run, line }) => [run.id, run.label, line.colour, line.name, line.dash ?? null]),
     ]);
-    const data = this.data(runs, lines, signature);
+    const data = this.data(runs, lines);
     if (signature !== this.signature || !this.chart) {
       this.signature = signature;
       this.build(lines, data);
@@ -152,40 +244,49 @@ export class TimePlot {
     this.runCount = runs.length;
     this.strokes = lines.map(({ line }) => ({ name: line.name, colour: line.colour, dash: line.dash ?? null }));
     this.el.dataset.points = String(this.points);
+    this.el.dataset.drawn = String(this.drawn);
     this.el.dataset.series = String(this.seriesCount);
     this.el.dataset.runs = String(this.runCount);
   }
 
-  data(runs, lines, signature) {
-    const d = this.fullData(runs, lines);
-    const n = d[0].length;
-    this.drawn = n;
-    // Constant lines (static value, lift-off) are filled at the length drawn.
-    const fill = (cols, len) => cols.map((c) => (c && c.constant !== undefined ? new Array(len).fill(c.constant) : c));
-    const total = Math.max(n, ...runs.map((r) => r.expected ?? 0));
-    if (total <= MAX_POINTS) return fill(d, n);
-    // Decimated, bucket by bucket as samples arrive: a bucket's extremes never change
-    // once it is complete, so each frame reads only the new samples.
-    const cols = d.slice(1).filter((c) => c.constant === undefined);
-    const per = bucketSize(total, cols.length);
-    const appending = d[0] === this.dec?.x && this.dec.sig === signature && this.dec.per === per && this.dec.done <= n;
-    if (!appending) this.dec = { x: d[0], sig: signature, per, done: 0, keep: [] };
-    const dec = this.dec;
-    while (dec.done + per <= n) {
-      for (const i of bucketKeep(cols, dec.done, dec.done + per)) dec.keep.push(i);
-      dec.done += per;
+  /** The columns to draw: every sample up to MAX_POINTS, the pixel decimation beyond. */
+  data(runs, lines) {
+    this.runs = runs;
+    this.lines = lines;
+    const total = Math.max(0, ...runs.map((r) => Math.max(r.t.length, r.expected ?? 0)));
+    if (total <= MAX_POINTS) {
+      this.decimated = null;
+      const d = this.fullData(runs, lines);
+      const n = d[0].length;
+      this.drawn = n;
+      this.read = n * Math.max(1, lines.length);
+      // Constant lines (static value, lift-off) are filled at the length drawn.
+      return d.map((c) => (c && c.constant !== undefined ? new Array(n).fill(c.constant) : c));
     }
-    const idx = dec.done < n ? dec.keep.concat(bucketKeep(cols, dec.done, n)) : dec.keep;
-    this.drawn = idx.length;
-    return fill(
-      d.map((col) => {
-        if (col.constant !== undefined) return col;
-        const out = new Array(idx.length);
-        for (let k = 0; k < idx.length; k++) out[k] = col[idx[k]];
-        return out;
-      }),
-      idx.length,
-    );
+    const [x0, x1] = this.xRange();
+    const buckets = this.size().width;
+    if (!this.decimated?.fits(buckets, x0, x1)) this.decimated = new Decimation(buckets, x0, x1);
+    const dec = this.decimated;
+    dec.begin();
+    const data = [
+      dec.x,
+      ...lines.map(({ run, line }, j) =>
+        line.constant !== undefined
+          ? dec.constant(`${run.id}:${j}:${line.name}`, line.constant)
+          : dec.column(`${run.id}:${j}:${line.name}`, run.t, line.values),
+      ),
+    ];
+    dec.end();
+    this.drawn = dec.x.length;
+    this.read = dec.read;
+    return data;
+  }
+
+  /** Draw the runs last shown again (a zoom or a new width changes a decimation). */
+  redecimate() {
+    if (!this.chart || !this.decimated || !this.runs) return false;
+    this.chart.setData(this.data(this.runs, this.lines), true);
+    return true;
   }
 
   /** [x, ...one column per line]; a constant line is {constant} until `data` fills it. */
@@ -261,6 +362,23 @@ export class TimePlot {
     );
     this.chart.over.addEventListener("dblclick", () => setZoom(null));
     this.applyZoom();
+  }
+
+  /** [lowest, highest] value drawn over the lines with samples (not the constant ones). */
+  drawnRange() {
+    const d = this.chart?.data;
+    if (!d || !this.lines) return null;
+    let lo = Infinity;
+    let hi = -Infinity;
+    this.lines.forEach(({ line }, j) => {
+      if (line.constant !== undefined) return;
+      for (const v of d[j + 1] ?? []) {
+        if (v === null || v === undefined || v !== v) continue;
+        if (v < lo) lo = v;
+        if (v > hi) hi = v;
+      }
+    });
+    return lo <= hi ? [lo, hi] : null;
   }
 
   /** The x-axis tick labels as drawn (uPlot keeps them per axis). */

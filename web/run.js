@@ -98,6 +98,9 @@ export class Run {
     this.coordinates = [];
     this.units = [];
     this.expected = 0;
+    // The samples the request asks for, before the run event says how many come.
+    const sampling = request?.sampling ?? {};
+    this.planned = sampling.interval_s > 0 && sampling.t_end_s > 0 ? Math.floor(sampling.t_end_s / sampling.interval_s) + 1 : 0;
     this.interval = 0;
     this.tEnd = 0;
     this.t = [];

@@ -13,6 +13,9 @@ import { readLines } from "./lib.js";
 let controller = null;
 const encoder = new TextEncoder();
 const BATCH_MS = 50;
+// At most this many samples a batch: the page's work per message stays bounded however
+// fast the service sends.
+const BATCH_MAX = 4096;
 
 /** Column storage for a batch of samples. */
 class Batch {
@@ -104,7 +107,7 @@ async function run(path, body) {
       if (ev.event === "sample") {
         batch.push(ev, line);
         const now = performance.now();
-        if (now - last >= BATCH_MS) {
+        if (now - last >= BATCH_MS || batch.rows.length >= BATCH_MAX) {
           post(batch.flush());
           last = now;
         }

@@ -29,6 +29,7 @@ import {
   payloadMass,
   spaced,
 } from "../../web/lib.js";
+import { Decimation } from "../../web/plots.js";
 import { chainOf, drawing } from "../../web/kinematics.js";
 import { FIELDS, OIL } from "../../web/fields.js";
 
@@ -264,6 +265,65 @@ test("every form field has a unique id and pointer; oil ways convert both ways",
     grade: "VG68",
     temperature_c: 85,
   });
+});
+
+test("pixel decimation keeps every bucket's extremes in time order, incrementally", () => {
+  // 10 000 samples of a decaying oscillation over [0, 10] s, into 100 buckets.
+  const n = 10_000;
+  const t = Array.from({ length: n }, (_, k) => k * 1e-3);
+  const y = t.map((s) => Math.exp(-0.2 * s) * Math.sin(2 * Math.PI * 3 * s));
+  const whole = new Decimation(100, 0, 10);
+  const col = whole.column("a", t, y);
+  assert.equal(whole.x.length, 200);
+  assert.equal(col.length, 200);
+  assert.ok(whole.x.every((x, i) => i === 0 || x > whole.x[i - 1]), "x increases");
+  for (let b = 0; b < 100; b++) {
+    const inBucket = y.filter((_, k) => Math.min(99, Math.floor(t[k] * 10)) === b);
+    const lo = Math.min(...inBucket);
+    const hi = Math.max(...inBucket);
+    assert.deepEqual([Math.min(col[2 * b], col[2 * b + 1]), Math.max(col[2 * b], col[2 * b + 1])], [lo, hi], `bucket ${b}`);
+    const kLo = y.indexOf(lo);
+    const kHi = y.indexOf(hi);
+    assert.equal(col[2 * b], kLo <= kHi ? lo : hi, `bucket ${b} in time order`);
+  }
+  assert.equal(Math.max(...col), Math.max(...y), "the peak is kept");
+  assert.equal(Math.min(...col), Math.min(...y));
+  // The same samples arriving in batches give the same column, reading each sample once.
+  const grow = new Decimation(100, 0, 10);
+  const tt = [];
+  const yy = [];
+  let read = 0;
+  let out;
+  for (let s = 0; s < n; s += 1234) {
+    for (let k = s; k < Math.min(n, s + 1234); k++) {
+      tt.push(t[k]);
+      yy.push(y[k]);
+    }
+    grow.begin();
+    out = grow.column("a", tt, yy);
+    grow.end();
+    read += grow.read;
+  }
+  assert.deepEqual(out, col);
+  assert.equal(read, n, "each sample read once");
+  // Buckets not reached yet, and absent values, draw nothing.
+  const part = new Decimation(100, 0, 20).column("a", t.slice(0, 500), y.slice(0, 500).map((v, k) => (k % 2 ? null : v)));
+  assert.ok(part.slice(6).every((v) => v === null), "nothing past the samples received");
+  assert.ok(part.slice(0, 6).every((v) => typeof v === "number"));
+  // Outside the range shown (a zoom), samples are left out.
+  const zoomed = new Decimation(10, 2, 3).column("a", t, y);
+  const inside = y.filter((_, k) => t[k] >= 2 && t[k] <= 3);
+  assert.equal(Math.max(...zoomed), Math.max(...inside));
+  // A constant line is a column of its value; lines not asked for are dropped.
+  const d = new Decimation(4, 0, 1);
+  d.begin();
+  assert.deepEqual(d.constant("c", 2.5), Array(8).fill(2.5));
+  d.column("a", t, y);
+  d.end();
+  d.begin();
+  d.constant("c", 2.5);
+  d.end();
+  assert.deepEqual([...d.lines.keys()], ["c"]);
 });
 
 test("a payload sweep: a point mass at the request's point or the bucket's mass centre; none at 0 kg", () => {

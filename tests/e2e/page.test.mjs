@@ -12,7 +12,7 @@ import { test, before, after } from "node:test";
 import assert from "node:assert/strict";
 import { spawn } from "node:child_process";
 import { mkdtempSync, mkdirSync, rmSync, readFileSync, writeFileSync } from "node:fs";
-import { tmpdir } from "node:os";
+import { loadavg, tmpdir } from "node:os";
 import { dirname, join, resolve } from "node:path";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
@@ -810,19 +810,44 @@ test("large runs are parsed off the main thread and decimated for drawing; Cance
       last = now;
     }, 10);
   });
+  // The main thread's long tasks (> 50 ms), as the browser reports them.
+  await page.evaluate(() => {
+    window.__long = [];
+    new PerformanceObserver((l) => l.getEntries().forEach((e) => window.__long.push(e.duration))).observe({ type: "longtask" });
+  });
   await page.click("#run");
   const h = await waitForRun("the 120 001-sample run");
   assert.equal(h.parser, "worker");
   assert.equal(h.samplesReceived, 120_001);
   assert.equal(h.plots.p1.points, 120_001);
-  assert.ok(h.plots.p1.drawn < 12_000, `drawn points: ${h.plots.p1.drawn}`);
+  // Work, not time (time depends on the machine): while the run streamed, every frame
+  // redrew one plot only, and a plot draws its pixel decimation, two points per pixel
+  // column of its width, whatever the number of samples.
+  const t = h.timings;
+  assert.ok(t.largeFrames >= 1, `frames while the large run streamed: ${t.largeFrames}`);
+  assert.equal(t.largePlotsPerFrameMax, 1, "plots redrawn in one frame while the large run streamed");
+  assert.ok(t.largePointsPerFrameMax <= 2 * t.largeWidthMax * 3, `points in one frame: ${t.largePointsPerFrameMax} for plots ${t.largeWidthMax} px wide`);
+  for (const name of ["p1", "p2", "p3", "p4", "far"]) {
+    const p = h.plots[name];
+    assert.equal(p.decimated, true, `${name} decimated`);
+    assert.ok(p.drawn <= 2 * p.width, `${name}: ${p.drawn} points drawn per line for a plot ${p.width} px wide`);
+  }
   // The decimated line keeps the extremes: the plotted θ3 peak is the summary's.
+  const summary = (await apiEvents("/v1/runs", h.runs[0].request)).find((e) => e.event === "summary");
+  const peakDeg = (summary.coordinates.theta3.peak * 180) / Math.PI;
+  const [lo, hi] = h.plots.p3.range;
+  assert.ok(Math.abs(Math.max(-lo, hi) - peakDeg) <= 1e-9 * peakDeg, `plotted θ3 extremes ${lo}…${hi}° against the peak ${peakDeg}°`);
   const gaps = await page.evaluate(() => {
     clearInterval(window.__probe);
     const g = window.__gaps.slice().sort((a, b) => b - a);
     return { max: g[0], p99: g[Math.floor(g.length / 100)], n: g.length };
   });
-  console.log(`# 120 001 samples: main thread's longest stall ${gaps.max.toFixed(0)} ms (99th percentile ${gaps.p99.toFixed(0)} ms over ${gaps.n} ticks), longest draw ${h.timings.drawMsMax.toFixed(1)} ms, longest batch ${h.timings.batchMsMax.toFixed(1)} ms, ${h.plots.p1.drawn} points drawn per plot`);
+  const long = await page.evaluate(() => window.__long);
+  console.log(
+    `# 120 001 samples: ${long.length} long tasks, longest ${Math.max(0, ...long).toFixed(0)} ms; main thread's longest stall ${gaps.max.toFixed(0)} ms ` +
+      `(99th percentile ${gaps.p99.toFixed(0)} ms over ${gaps.n} ticks); longest draw ${t.drawMsMax.toFixed(1)} ms (while streaming ${(t.largeDrawMsMax ?? 0).toFixed(1)} ms), ` +
+      `longest batch ${t.batchMsMax.toFixed(1)} ms; ${h.plots.p1.drawn} points drawn per line (plots ${h.plots.p1.width} px wide); load average ${loadavg().map((x) => x.toFixed(2)).join(" ")}`,
+  );
   await shot("large-run.png");
 
   // 1.8 M samples: cancel after the first 100 000.
