@@ -91,11 +91,15 @@ async function streamRun(run, signal, onAccepted) {
  * puts them on the page, once the first is accepted: a refused request leaves the
  * results shown before it, marked stale.
  */
+let executions = 0;
+
 async function execute(runs, show) {
   cancelValidate();
   showAlert("");
   const controller = new AbortController();
   state.abort = controller;
+  const execution = ++executions;
+  let outcome = "failed"; // hook.state once the page shows the end (below)
   hook.state = "running";
   setRunning(true);
   let active = null;
@@ -120,20 +124,20 @@ async function execute(runs, show) {
       }
     }
     const last = runs[runs.length - 1];
-    hook.state = last.state === "done" ? "done" : "failed";
-    if (hook.state === "done") for (const r of runs) runHistory.add(r);
+    outcome = last.state === "done" ? "done" : "failed";
+    if (outcome === "done") for (const r of runs) runHistory.add(r);
     announce(
-      hook.state === "done"
+      outcome === "done"
         ? `Run finished: ${last.t.length} samples${last.summary?.wall_time_s != null ? ` in ${fmt(last.summary.wall_time_s, 2)} s` : ""}.`
         : "Run failed.",
     );
   } catch (err) {
     if (active) active.state = err.name === "AbortError" ? "cancelled" : "failed";
     if (err.name === "AbortError") {
-      hook.state = "cancelled";
+      outcome = "cancelled";
       announce("Run cancelled.");
     } else if (err.problem) {
-      hook.state = "refused";
+      outcome = "refused";
       if (!shown && shownRuns().length) markStale(true);
       const where = showProblem(err.problem, { focus: true });
       showAlert(
@@ -142,7 +146,7 @@ async function execute(runs, show) {
       );
       announce("The request was refused.");
     } else {
-      hook.state = "failed";
+      outcome = "failed";
       showAlert(`The run failed: ${err.message}`);
       announce("Run failed.");
     }
@@ -150,16 +154,33 @@ async function execute(runs, show) {
     state.abort = null;
     setRunning(false);
     tablesDirty = true;
-    drawNow();
+    await drawNow();
+    // The state says the run ended once the page shows its end (unless another started).
+    if (execution === executions) hook.state = outcome;
   }
 }
 
-/** Draw at once (the end of a run: what the page says must match what it shows). */
-function drawNow() {
+/**
+ * Draw the end of a run (what the page says must match what it shows): at once, or
+ * after a large run one plot (the machine, the tables) per frame, so that no frame does
+ * the work of all of them. A hidden page gets no frames: a timer stands in.
+ */
+async function drawNow() {
   clearTimeout(pendingDraw);
   pendingDraw = 0;
   if (frame) cancelAnimationFrame(frame);
-  draw();
+  frame = 0;
+  if (!shownRuns().some(isLarge)) {
+    draw();
+    return;
+  }
+  for (const slot of SLOTS) {
+    await new Promise((resolve) => {
+      requestAnimationFrame(resolve);
+      setTimeout(resolve, 100);
+    });
+    render([slot], true);
+  }
 }
 
 /** On a phone the results are below the form: bring them into view when a run starts. */
@@ -291,9 +312,12 @@ let lastDraw = 0;
 let pendingDraw = 0;
 let turn = 0; // the plot a large run's next frame redraws
 
+/** Whether the plots decimate a run. */
+const isLarge = (r) => Math.max(r.expected, r.planned) > MAX_POINTS;
+
 /** Whether runs are streaming and the plots decimate them (a frame then redraws one plot). */
 function streamingLarge() {
-  return Boolean(state.abort) && shownRuns().some((r) => Math.max(r.expected, r.planned) > MAX_POINTS);
+  return Boolean(state.abort) && shownRuns().some(isLarge);
 }
 
 export function schedule() {
@@ -382,21 +406,26 @@ function drawPlot(slot, runs, xMax, colours) {
   );
 }
 
+// What a frame draws, one of these each while a large run streams: the plots, the
+// drawing of the machine and the tables.
+const SLOTS = [...PLOTTED.keys(), "far", "machine", "tables"];
+
 function draw() {
   frame = 0;
+  const large = streamingLarge();
+  render(large ? [SLOTS[turn++ % SLOTS.length]] : SLOTS, large);
+}
+
+/** Redraw `slots` (all of them, or one while a large run streams) and what every frame shows. */
+function render(slots, large = false) {
   const t0 = performance.now();
   lastDraw = t0;
   const runs = shownRuns();
   const xMax = Math.max(0, ...runs.map((r) => r.tEnd || r.t[r.t.length - 1] || 0)) || getAt(state.request ?? {}, "/sampling/t_end_s") || 10;
   const colours = runs.map((r, k) => RUN_COLOURS[k % RUN_COLOURS.length]);
   fillPlotChoices();
-  // A large run's frame redraws one of these in turn (the drawing of the machine and the
-  // tables too).
-  const slots = [...PLOTTED.keys(), "far", "machine", "tables"];
-  const large = streamingLarge();
-  const redrawn = large ? [slots[turn++ % slots.length]] : slots;
   const cur = state.current ?? runs[runs.length - 1];
-  for (const slot of redrawn) {
+  for (const slot of slots) {
     const ts = performance.now();
     if (slot === "machine") {
       machine.setRequest(cur?.request ?? state.request);
@@ -410,12 +439,12 @@ function draw() {
     const slotMs = (hook.timings.slotMsMax ??= {}); // the longest redraw of each, for the benchmark
     slotMs[slot] = Math.max(slotMs[slot] ?? 0, performance.now() - ts);
   }
-  if (large && plots[redrawn[0]]) {
+  if (large && plots[slots[0]]) {
     // What a frame of a large run costs, in work rather than time (for the test).
-    const p = plots[redrawn[0]];
+    const p = plots[slots[0]];
     const t = hook.timings;
     t.largeFrames = (t.largeFrames ?? 0) + 1;
-    t.largePlotsPerFrameMax = Math.max(t.largePlotsPerFrameMax ?? 0, redrawn.length);
+    t.largePlotsPerFrameMax = Math.max(t.largePlotsPerFrameMax ?? 0, slots.filter((k) => plots[k]).length);
     t.largePointsPerFrameMax = Math.max(t.largePointsPerFrameMax ?? 0, p.drawn * Math.max(1, p.strokes.length));
     t.largeWidthMax = Math.max(t.largeWidthMax ?? 0, p.size().width);
   }
