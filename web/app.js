@@ -154,8 +154,10 @@ async function execute(runs, show) {
     state.abort = null;
     setRunning(false);
     tablesDirty = true;
+    // A run that stopped says so at once; a finished one once the page shows its end
+    // (unless another run started meanwhile).
+    if (outcome !== "done") hook.state = outcome;
     await drawNow();
-    // The state says the run ended once the page shows its end (unless another started).
     if (execution === executions) hook.state = outcome;
   }
 }

@@ -10,6 +10,10 @@
 //   node tests/e2e/bench-large-run.mjs      (EXCAVATOR_DYN_BIN, CHROMIUM as for the test;
 //                                            RUNS=5; PROFILE=1 prints the main thread's
 //                                            hottest functions over the first run;
+//                                            TRACE=1 traces every run and reports the
+//                                            main thread's tasks by their CPU time too,
+//                                            which a loaded machine does not stretch as
+//                                            it stretches wall time (tracing adds a little);
 //                                            WEB_DIR=web serves the page's files from that
 //                                            directory instead of the binary's, to measure
 //                                            an edit without a rebuild)
@@ -44,6 +48,17 @@ const median = (v) => {
   const s = v.slice().sort((a, b) => a - b);
   return s.length % 2 ? s[(s.length - 1) / 2] : (s[s.length / 2 - 1] + s[s.length / 2]) / 2;
 };
+
+/** The renderer main thread's tasks in a trace: CPU (thread) time and wall time [ms]. */
+function mainTasks(trace) {
+  const { traceEvents } = JSON.parse(trace.toString("utf8"));
+  const main = new Set(traceEvents.filter((e) => e.name === "thread_name" && e.args.name === "CrRendererMain").map((e) => `${e.pid}:${e.tid}`));
+  const tasks = traceEvents.filter(
+    (e) => main.has(`${e.pid}:${e.tid}`) && e.ph === "X" && e.dur && (e.name === "ThreadControllerImpl::RunTask" || e.name === "RunTask"),
+  );
+  const stats = (v) => ({ max: Math.max(0, ...v), over50: v.filter((x) => x > 50).length, total: v.reduce((a, b) => a + b, 0) });
+  return { n: tasks.length, cpu: stats(tasks.map((e) => (e.tdur ?? 0) / 1000)), wall: stats(tasks.map((e) => e.dur / 1000)) };
+}
 
 /** The hottest functions (self time) of a CPU profile. */
 function hottest(profile, top = 15) {
@@ -104,9 +119,11 @@ try {
       await cdp.send("Profiler.setSamplingInterval", { interval: 200 });
       await cdp.send("Profiler.start");
     }
+    if (process.env.TRACE) await browser.startTracing(page, { categories: ["devtools.timeline", "disabled-by-default-devtools.timeline"] });
     await page.click("#run");
     await page.waitForFunction(() => window.__excavator.state === "done", null, { timeout: 300_000 });
     await page.waitForTimeout(200); // the long tasks of the last frames are reported after them
+    const traced = process.env.TRACE ? mainTasks(await browser.stopTracing()) : null;
     const r = await page.evaluate(() => {
       clearInterval(window.__probe);
       return {
@@ -127,7 +144,12 @@ try {
     }
     const max = Math.max(0, ...r.long);
     const sum = r.long.reduce((a, b) => a + b, 0);
-    results.push({ count: r.long.length, max, gap: r.gap });
+    results.push({ count: r.long.length, max, gap: r.gap, cpuMax: traced?.cpu.max, cpuOver: traced?.cpu.over50 });
+    if (traced)
+      console.log(
+        `  traced: ${traced.n} main-thread tasks; by CPU time the longest ${traced.cpu.max.toFixed(1)} ms, ${traced.cpu.over50} over 50 ms, ` +
+          `${traced.cpu.total.toFixed(0)} ms in all; by wall time the longest ${traced.wall.max.toFixed(1)} ms, ${traced.wall.over50} over 50 ms`,
+      );
     console.log(
       `run ${run + 1}: ${r.n} samples in ${(r.ms / 1000).toFixed(2)} s: ${r.long.length} long tasks, longest ${max.toFixed(0)} ms, ` +
         `${sum.toFixed(0)} ms in all; timer probe's longest gap ${r.gap.toFixed(0)} ms; longest draw ${(r.t.drawMsMax ?? 0).toFixed(1)} ms ` +
@@ -141,6 +163,11 @@ try {
       `longest long task best ${Math.min(...pick("max")).toFixed(0)} ms, median ${median(pick("max")).toFixed(0)} ms; ` +
       `timer gap best ${Math.min(...pick("gap")).toFixed(0)} ms, median ${median(pick("gap")).toFixed(0)} ms; load average ${load()}`,
   );
+  if (process.env.TRACE)
+    console.log(
+      `over ${RUNS} runs by CPU time: longest task best ${Math.min(...pick("cpuMax")).toFixed(1)} ms, median ${median(pick("cpuMax")).toFixed(1)} ms; ` +
+        `tasks over 50 ms best ${Math.min(...pick("cpuOver"))}, median ${median(pick("cpuOver"))}`,
+    );
   await page.fill("#f-t-end", "900");
   await page.click("#run");
   await page.waitForFunction(
