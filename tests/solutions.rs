@@ -358,6 +358,56 @@ fn classical_modal_closed_forms_cover_all_damping_regimes() {
     }
 }
 
+/// max over the grid of |q_grid − q_closed| / (the largest |q_closed| up to that sample),
+/// `q_grid` from [`ClassicalModal::displacement_on_grid`] at `times` in order, `q_closed`
+/// from the closed form at each time alone.
+fn grid_vs_closed_form(cm: &mut ClassicalModal, n: usize, times: &[f64]) -> f64 {
+    let (mut q, mut r) = (vec![0.0; n], vec![0.0; n]);
+    let mut envelope = 0.0_f64;
+    let mut worst = 0.0_f64;
+    for &t in times {
+        cm.displacement_on_grid(t, &mut q);
+        cm.displacement_at(t, &mut r);
+        envelope = r.iter().fold(envelope, |a, v| a.max(v.abs()));
+        for (a, b) in q.iter().zip(&r) {
+            worst = worst.max((a - b).abs() / envelope);
+        }
+    }
+    worst
+}
+
+#[test]
+fn classical_modal_recurrence_on_a_grid_matches_the_closed_form() {
+    // Every regime of the single oscillator (under-, critically, over-damped, ω² < 0), the
+    // paper's 2-DOF non-proportional case, and the 6-DOF chain: 4001 samples each, so that
+    // the transition-matrix recurrence runs through many re-anchoring periods.
+    let (m, k): (f64, f64) = (2.0, 50.0);
+    let mut cases: Vec<(LinearSystem, Vec<f64>)> = [0.05, 1.0, 2.5, 40.0]
+        .iter()
+        .map(|zeta| (sdof(m, 2.0 * zeta * (k * m).sqrt(), k), vec![0.3, -1.0]))
+        .collect();
+    cases.push((sdof(1.0, 0.5, -4.0), vec![0.1, 0.0]));
+    cases.push((two_dof_nonproportional(), vec![0.02, -0.01, 0.0, 1.5]));
+    cases.push((chain6(), chain6_y0()));
+    let uniform: Vec<f64> = (0..4001).map(|i| i as f64 * 0.0025).collect();
+    for (sys, y0) in &cases {
+        let n = sys.dofs();
+        let nm = analysis::normal_modes(sys).unwrap();
+        let mut cm = ClassicalModal::new(sys, &nm, y0);
+        let err = grid_vs_closed_form(&mut cm, n, &uniform);
+        assert!(err <= 1e-12, "{n} DOF, F {:?}: {err:e}", sys.f);
+        // The same object on another grid, backwards and uneven: closed form again.
+        let uneven = [7.0, 0.5, 0.6, 0.75, 3.0, 3.001, 3.002, 3.003];
+        let err = grid_vs_closed_form(&mut cm, n, &uneven);
+        assert!(err <= 1e-12, "{n} DOF uneven: {err:e}");
+    }
+    // Under-damped: the recurrence really ran (the grid differs from the closed form in
+    // rounding somewhere), so the bound above is a test of it.
+    let sys = &cases[0].0;
+    let mut cm = ClassicalModal::new(sys, &analysis::normal_modes(sys).unwrap(), &cases[0].1);
+    assert!(grid_vs_closed_form(&mut cm, 1, &uniform) > 0.0);
+}
+
 #[test]
 fn direct_methods_match_exact_within_their_tolerance() {
     let sys = chain6();

@@ -25,8 +25,9 @@ struct ModalOscillator {
 }
 
 impl ModalOscillator {
-    fn displacement(&self, t: f64) -> f64 {
-        let (c, s) = if self.beta_sq > 0.0 {
+    /// (e^{αt} C(t), e^{αt} S(t)).
+    fn basis(&self, t: f64) -> (f64, f64) {
+        if self.beta_sq > 0.0 {
             let b = self.beta_sq.sqrt();
             let e = (self.alpha * t).exp();
             (e * (b * t).cos(), e * (b * t).sin() / b)
@@ -46,15 +47,60 @@ impl ModalOscillator {
             }
         } else {
             ((self.alpha * t).exp(), (self.alpha * t).exp() * t)
-        };
+        }
+    }
+
+    fn displacement(&self, t: f64) -> f64 {
+        let (c, s) = self.basis(t);
         self.u0 * c + self.w0 * s
     }
+
+    /// (u, u̇) at t in closed form: u̇ = u0 (α e^{αt}C − β² e^{αt}S) + w0 (α e^{αt}S + e^{αt}C)
+    /// (C' = −β² S, S' = C in every regime). u is [`ModalOscillator::displacement`]'s.
+    fn state(&self, t: f64) -> [f64; 2] {
+        let (c, s) = self.basis(t);
+        let a = self.alpha;
+        [
+            self.u0 * c + self.w0 * s,
+            self.u0 * (a * c - self.beta_sq * s) + self.w0 * (a * s + c),
+        ]
+    }
+
+    /// The exact transition matrix over h, row-major: (u, u̇)(t + h) = Φ(h) (u, u̇)(t). Its
+    /// columns are the closed-form responses to (1, 0) and (0, 1):
+    /// Φ = [[e^{αh}C − α e^{αh}S, e^{αh}S], [−k e^{αh}S, e^{αh}C + α e^{αh}S]], k = α² + β².
+    fn transition(&self, h: f64) -> [f64; 4] {
+        let (c, s) = self.basis(h);
+        let a = self.alpha;
+        let k = a * a + self.beta_sq;
+        [c - a * s, s, -k * s, c + a * s]
+    }
+}
+
+/// Samples between closed-form evaluations of the oscillators on a uniform grid.
+const REANCHOR: usize = 64;
+
+/// Two increments closer than this (relative to |h| + |t|) share one transition matrix:
+/// sample times k·Δt differ from their neighbours by Δt ± a few ulp(t).
+const SAME_STEP_REL: f64 = 4.0 * f64::EPSILON;
+
+/// The oscillators' states at the last grid time, and the step they advance by.
+#[derive(Debug, Clone)]
+struct GridCache {
+    t: f64,
+    /// (u_j, u̇_j) at t.
+    states: Vec<[f64; 2]>,
+    /// The step h and every oscillator's Φ(h).
+    step: Option<(f64, Vec<[f64; 4]>)>,
+    since_anchor: usize,
 }
 
 /// Classical modal superposition from the undamped normal modes.
 pub struct ClassicalModal {
     shapes: DMatrix<f64>,
     oscillators: Vec<ModalOscillator>,
+    /// [`ClassicalModal::displacement_on_grid`]'s recurrence state.
+    grid: Option<GridCache>,
 }
 
 impl ClassicalModal {
@@ -99,6 +145,7 @@ impl ClassicalModal {
         ClassicalModal {
             shapes: modes.shapes.clone(),
             oscillators,
+            grid: None,
         }
     }
 
@@ -109,11 +156,79 @@ impl ClassicalModal {
     pub fn displacement_at(&self, t: f64, out: &mut [f64]) {
         assert_eq!(out.len(), self.shapes.nrows(), "displacement length");
         out.iter_mut().for_each(|v| *v = 0.0);
-        for (j, osc) in self.oscillators.iter().enumerate() {
+        let n = out.len();
+        if n == 0 {
+            return;
+        }
+        for (osc, shape) in self
+            .oscillators
+            .iter()
+            .zip(self.shapes.as_slice().chunks_exact(n))
+        {
             let u = osc.displacement(t);
-            for (o, phi) in out.iter_mut().zip(self.shapes.column(j).iter()) {
+            for (o, phi) in out.iter_mut().zip(shape) {
                 *o += phi * u;
             }
         }
+    }
+
+    /// The same displacements as [`ClassicalModal::displacement_at`], for times that
+    /// increase in equal steps (a run's sample grid): each oscillator's (u, u̇) is advanced
+    /// by its exact transition matrix Φ(h) (four products instead of an exponential and a
+    /// sine and cosine), and taken again in closed form every [`REANCHOR`] samples, on any
+    /// other step, or backwards, so that rounding cannot accumulate.
+    ///
+    /// # Panics
+    /// When `out` does not have n entries (a programming error, not user input).
+    pub fn displacement_on_grid(&mut self, t: f64, out: &mut [f64]) {
+        assert_eq!(out.len(), self.shapes.nrows(), "displacement length");
+        let oscillators = &self.oscillators;
+        let anchored = |t: f64, step: Option<(f64, Vec<[f64; 4]>)>| GridCache {
+            t,
+            states: oscillators.iter().map(|o| o.state(t)).collect(),
+            step,
+            since_anchor: 0,
+        };
+        let grid = match self.grid.take() {
+            Some(mut g) if t > g.t && g.since_anchor < REANCHOR => {
+                let h = t - g.t;
+                let same = g
+                    .step
+                    .as_ref()
+                    .is_some_and(|(h0, _)| (h - h0).abs() <= SAME_STEP_REL * (h0.abs() + t.abs()));
+                if same {
+                    if let Some((_, phi)) = &g.step {
+                        for (x, p) in g.states.iter_mut().zip(phi) {
+                            *x = [p[0] * x[0] + p[1] * x[1], p[2] * x[0] + p[3] * x[1]];
+                        }
+                    }
+                    g.t = t;
+                    g.since_anchor += 1;
+                    g
+                } else {
+                    // A new step: closed form here, its transition matrices for the next.
+                    let phi = oscillators.iter().map(|o| o.transition(h)).collect();
+                    anchored(t, Some((h, phi)))
+                }
+            }
+            old => anchored(t, old.and_then(|g| g.step)),
+        };
+        out.iter_mut().for_each(|v| *v = 0.0);
+        let n = out.len();
+        if n == 0 {
+            self.grid = Some(grid);
+            return;
+        }
+        for (x, shape) in grid
+            .states
+            .iter()
+            .zip(self.shapes.as_slice().chunks_exact(n))
+        {
+            let u = x[0];
+            for (o, phi) in out.iter_mut().zip(shape) {
+                *o += phi * u;
+            }
+        }
+        self.grid = Some(grid);
     }
 }

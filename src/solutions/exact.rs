@@ -48,8 +48,12 @@ pub struct Truncation {
 struct Modal {
     lambda: Vec<Complex64>,
     /// Columns w_j c_j v_j (w_j = 2 for a kept pair member, 1 for a real mode), so that
-    /// y(t) = Re Σ_j (w_j c_j v_j) e^{λ_j t}.
-    scaled_vectors: DMatrix<Complex64>,
+    /// y(t) = Re Σ_j (w_j c_j v_j) e^{λ_j t}: their real and imaginary parts, column after
+    /// column (2n each), plain slices for the per-sample sum.
+    vectors_re: Vec<f64>,
+    vectors_im: Vec<f64>,
+    /// 2n.
+    rows: usize,
     /// Cache of the last evaluation: t, e^{λ_j t}, the step h and e^{λ_j h}, samples since
     /// the last direct evaluation.
     cache: Option<ModalCache>,
@@ -297,7 +301,9 @@ impl Modal {
         });
         Some(Modal {
             lambda: keep.iter().map(|&(j, _)| lam[j]).collect(),
-            scaled_vectors,
+            vectors_re: scaled_vectors.iter().map(|v| v.re).collect(),
+            vectors_im: scaled_vectors.iter().map(|v| v.im).collect(),
+            rows: nn,
             cache: None,
         })
     }
@@ -337,14 +343,19 @@ impl Modal {
     }
 
     fn state_at(&mut self, t: f64, out: &mut [f64]) {
-        assert_eq!(out.len(), self.scaled_vectors.nrows(), "state length");
+        let nn = self.rows;
+        assert_eq!(out.len(), nn, "state length");
         out.iter_mut().for_each(|v| *v = 0.0);
         self.advance(t);
         let Some(cache) = &self.cache else { return };
-        for (col, e) in self.scaled_vectors.column_iter().zip(&cache.factors) {
-            for (o, v) in out.iter_mut().zip(col.iter()) {
+        let columns = self
+            .vectors_re
+            .chunks_exact(nn)
+            .zip(self.vectors_im.chunks_exact(nn));
+        for ((re, im), e) in columns.zip(&cache.factors) {
+            for ((o, vr), vi) in out.iter_mut().zip(re).zip(im) {
                 // Re(v e) without forming the complex product.
-                *o += v.re * e.re - v.im * e.im;
+                *o += vr * e.re - vi * e.im;
             }
         }
     }
