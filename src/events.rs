@@ -188,6 +188,31 @@ pub struct SampleEvent {
     pub nonlinear: Option<NonlinearSample>,
 }
 
+/// A `sample` event's content where it was computed or kept (a run's sample batches, a
+/// consumer's columns), borrowed; [`SampleView::to_event`] makes the event of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleView<'a> {
+    pub t: f64,
+    pub exact: &'a [f64],
+    pub direct: Option<&'a [f64]>,
+    pub far_track_n: Option<f64>,
+    pub near_track_n: Option<f64>,
+    pub nonlinear: Option<&'a NonlinearSample>,
+}
+
+impl SampleView<'_> {
+    pub fn to_event(&self) -> SampleEvent {
+        SampleEvent {
+            t: self.t,
+            exact: self.exact.to_vec(),
+            direct: self.direct.map(<[f64]>::to_vec),
+            far_track_n: self.far_track_n,
+            near_track_n: self.near_track_n,
+            nonlinear: self.nonlinear.cloned(),
+        }
+    }
+}
+
 /// The nonlinear model at one output time (docs/model.md §10).
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct NonlinearSample {

@@ -80,9 +80,14 @@ impl Control {
 
     /// Whether the run is to stop now, and why.
     fn halt(&self) -> Option<Halt> {
+        self.halt_at(Instant::now())
+    }
+
+    /// [`Control::halt`] with the time already read.
+    fn halt_at(&self, now: Instant) -> Option<Halt> {
         if self.cancel.load(Ordering::Relaxed) {
             Some(Halt::Cancelled)
-        } else if self.deadline.is_some_and(|d| Instant::now() > d) {
+        } else if self.deadline.is_some_and(|d| now > d) {
             Some(Halt::WallTime)
         } else {
             None
@@ -327,6 +332,106 @@ fn solve_error_event(e: &SolveError) -> ErrorEvent {
 
 /// A sink receives each event in order; `Break` means the consumer has gone away.
 pub type Sink<'a> = dyn FnMut(Event) -> ControlFlow<()> + 'a;
+
+/// Receives a run's samples a batch at a time, in order, in place of their `sample` events
+/// ([`Prepared::run_batched`]); `Break` means the consumer has gone away.
+pub type SampleSink<'a> = dyn FnMut(&SampleBatch) -> ControlFlow<()> + 'a;
+
+/// Where a run's samples go.
+enum SampleOutput<'s, 'a> {
+    /// As `sample` events, into the event sink.
+    Events,
+    /// As batches, into their own sink.
+    Batches(&'s mut SampleSink<'a>),
+}
+
+/// Samples are computed stage by stage a batch at a time (each stage's clock is read once a
+/// batch, not once a sample): at most this many,
+const SAMPLE_BATCH: usize = 64;
+
+/// within about this many bytes of buffers (32 n per sample: 1 at 20 000 DOF),
+const SAMPLE_BATCH_BYTES: usize = 1 << 20;
+
+/// and handed on at the latest this long after the first of them arrived, so that a slow
+/// direct integration still streams its samples as they come.
+const SAMPLE_BATCH_MAX_WAIT_S: f64 = 0.01;
+
+/// Consecutive samples of a run, computed stage by stage before they are handed on: what
+/// their `sample` events carry, in columns. [`SampleBatch::sample`] views one of them.
+pub struct SampleBatch {
+    n: usize,
+    capacity: usize,
+    t: Vec<f64>,
+    /// The exact state [q, q̇], 2n per sample (`capacity` samples' room).
+    state: Vec<f64>,
+    /// The classical solution's q, n per sample (`capacity` samples' room).
+    classical: Vec<f64>,
+    /// The direct solution's q, n per sample (empty without a direct method).
+    direct: Vec<f64>,
+    has_direct: bool,
+    /// Track reactions (near, far) of the exact solution.
+    tracks: Vec<Option<(f64, f64)>>,
+    /// The nonlinear model's samples (empty when the run has none).
+    nonlinear: Vec<Option<NonlinearSample>>,
+}
+
+impl SampleBatch {
+    fn new(n: usize, has_direct: bool) -> Self {
+        let capacity = (SAMPLE_BATCH_BYTES / (32 * n.max(1))).clamp(1, SAMPLE_BATCH);
+        SampleBatch {
+            n,
+            capacity,
+            t: Vec::with_capacity(capacity),
+            state: vec![0.0; 2 * n * capacity],
+            classical: vec![0.0; n * capacity],
+            direct: Vec::with_capacity(if has_direct { n * capacity } else { 0 }),
+            has_direct,
+            tracks: Vec::with_capacity(capacity),
+            nonlinear: Vec::new(),
+        }
+    }
+
+    /// Samples in the batch.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Sample `i` of the batch, as its `sample` event has it.
+    ///
+    /// # Panics
+    /// When `i` is not below [`SampleBatch::len`].
+    pub fn sample(&self, i: usize) -> SampleView<'_> {
+        let n = self.n;
+        let tracks = self.tracks.get(i).copied().flatten();
+        SampleView {
+            t: self.t[i],
+            exact: &self.state[2 * n * i..2 * n * i + n],
+            direct: self.has_direct.then(|| &self.direct[n * i..n * (i + 1)]),
+            far_track_n: tracks.map(|(_, far)| far),
+            near_track_n: tracks.map(|(near, _)| near),
+            nonlinear: self.nonlinear.get(i).and_then(Option::as_ref),
+        }
+    }
+
+    fn push(&mut self, t: f64, direct: Option<&[f64]>) {
+        self.t.push(t);
+        if let (true, Some(q)) = (self.has_direct, direct) {
+            self.direct.extend_from_slice(q);
+        }
+    }
+
+    /// Keep the first `len` samples.
+    fn truncate(&mut self, len: usize) {
+        self.t.truncate(len);
+        self.direct.truncate(self.n * len);
+        self.tracks.truncate(len);
+        self.nonlinear.truncate(len);
+    }
+}
 
 impl Prepared {
     pub fn coordinates(&self) -> &[String] {
@@ -654,6 +759,22 @@ impl Prepared {
 
     /// The whole run: the header events, every sample as soon as it exists, the summary.
     pub fn run(&self, control: &Control, sink: &mut Sink<'_>) -> Outcome {
+        self.run_to(control, sink, SampleOutput::Events)
+    }
+
+    /// The same run, its samples handed to `samples` a batch at a time instead of as
+    /// `sample` events (for a consumer that keeps them as arrays: no event object per
+    /// sample). Every other event goes to `sink`, in the same place relative to the samples.
+    pub fn run_batched(
+        &self,
+        control: &Control,
+        sink: &mut Sink<'_>,
+        samples: &mut SampleSink<'_>,
+    ) -> Outcome {
+        self.run_to(control, sink, SampleOutput::Batches(samples))
+    }
+
+    fn run_to(&self, control: &Control, sink: &mut Sink<'_>, out: SampleOutput<'_, '_>) -> Outcome {
         let started = Instant::now();
         let mut timings = Timings {
             assembly_s: self.assembly_s,
@@ -664,7 +785,7 @@ impl Prepared {
             Err(outcome) => return outcome,
         };
         let (Some(model), Some(settings)) = (&self.nonlinear, &self.request.nonlinear) else {
-            return self.stream(control, sink, started, timings, analysis, None);
+            return self.stream(control, sink, out, started, timings, analysis, None);
         };
         // The nonlinear model runs twice, at the request's tolerances and 100 × tighter (its
         // cross-check), in step with the linear solutions.
@@ -696,7 +817,7 @@ impl Prepared {
                     acc: NonlinearIndicators::new(setup),
                     elapsed_s: 0.0,
                 };
-                self.stream(control, sink, started, timings, analysis, Some(run))
+                self.stream(control, sink, out, started, timings, analysis, Some(run))
             })
         });
         match result {
@@ -721,10 +842,12 @@ impl Prepared {
 
     /// The sample loop and the summary, with the nonlinear model beside the linear one when
     /// `nonlinear` is given.
+    #[allow(clippy::too_many_arguments)]
     fn stream(
         &self,
         control: &Control,
         sink: &mut Sink<'_>,
+        mut out: SampleOutput<'_, '_>,
         started: Instant,
         mut timings: Timings,
         (normal, complex, mut exact): Analysis,
@@ -733,7 +856,7 @@ impl Prepared {
         let sys = &self.assembled.system;
         let n = sys.dofs();
         let req = &self.request;
-        let classical = ClassicalModal::new(sys, &normal, &self.y0);
+        let mut classical = ClassicalModal::new(sys, &normal, &self.y0);
         let machine = self
             .assembled
             .excavator
@@ -752,81 +875,135 @@ impl Prepared {
             has_direct,
             machine,
         );
-        let mut state = vec![0.0; 2 * n];
-        let mut q_classical = vec![0.0; n];
+        let mut batch = SampleBatch::new(n, has_direct);
         let mut stop: Option<ErrorEvent> = None;
         let mut cancelled = false;
         let mut sample_timings = Timings::default();
         let loop_clock = Instant::now();
         let mut last_progress = loop_clock;
+        let mut batch_started = loop_clock;
         let samples = self.samples();
+        let mut done = 0usize;
 
-        let mut on_sample = |k: usize, t: f64, direct_y: Option<&[f64]>| -> ControlFlow<()> {
-            match control.halt() {
-                None => {}
-                Some(Halt::Cancelled) => {
-                    cancelled = true;
-                    return ControlFlow::Break(());
-                }
-                Some(Halt::WallTime) => {
-                    stop = Some(wall_time_event(self.limits.max_wall_time_s, Some(t)));
-                    return ControlFlow::Break(());
-                }
-            }
-            let clock = Instant::now();
-            if (clock - last_progress).as_secs_f64() >= PROGRESS_INTERVAL_S {
-                last_progress = clock;
-                let ev = Event::Progress(ProgressEvent {
-                    stage: "solution".into(),
-                    fraction: k as f64 / samples as f64,
-                    elapsed_s: (clock - loop_clock).as_secs_f64(),
-                });
-                if sink(ev).is_break() {
-                    cancelled = true;
-                    return ControlFlow::Break(());
-                }
-            }
-            exact.state_at(t, &mut state);
-            let after_exact = Instant::now();
-            sample_timings.exact_sampling_s += (after_exact - clock).as_secs_f64();
-            if state.iter().any(|v| !v.is_finite()) {
-                stop = Some(solve_error_event(&SolveError::NonFinite { t }));
+        // A sample arrives (`Some`: its index, time and direct state) or the samples end
+        // (`None`). Arrivals are buffered; a due batch goes through the stages one after the
+        // other (exact, classical, indicators, nonlinear, output), each timed once. `Break`
+        // once the run is to stop.
+        let mut on_sample = |arrival: Option<(usize, f64, Option<&[f64]>)>| -> ControlFlow<()> {
+            if cancelled || stop.is_some() {
                 return ControlFlow::Break(());
             }
-            classical.displacement_at(t, &mut q_classical);
-            let after_classical = Instant::now();
-            sample_timings.classical_s += (after_classical - after_exact).as_secs_f64();
-            let direct_q = direct_y.map(|y| &y[..n]);
-            let tracks = indicators.push(t, &state, direct_q, &q_classical);
-            let after_indicators = Instant::now();
-            sample_timings.indicators_s += (after_indicators - after_classical).as_secs_f64();
-            let nl_sample = match nonlinear.as_mut() {
-                None => None,
-                Some(run) => match run.sample(t, &state[..n], &sys.coordinates) {
-                    Ok(s) => s,
-                    Err(e) => {
-                        stop = Some(solve_error_event(&e));
+            let mut wall_time_at = None;
+            if let Some((k, t, direct_y)) = arrival {
+                let now = Instant::now();
+                match control.halt_at(now) {
+                    None => {
+                        if batch.is_empty() {
+                            batch_started = now;
+                        }
+                        batch.push(t, direct_y.map(|y| &y[..n]));
+                        let due = batch.len() >= batch.capacity
+                            || k + 1 >= samples
+                            || (now - batch_started).as_secs_f64() >= SAMPLE_BATCH_MAX_WAIT_S;
+                        if !due {
+                            return ControlFlow::Continue(());
+                        }
+                    }
+                    Some(Halt::Cancelled) => {
+                        cancelled = true;
                         return ControlFlow::Break(());
                     }
-                },
-            };
-            let after_nonlinear = Instant::now();
-            sample_timings.nonlinear_s += (after_nonlinear - after_indicators).as_secs_f64();
-            let ev = Event::Sample(SampleEvent {
-                t,
-                exact: state[..n].to_vec(),
-                direct: direct_q.map(|q| q.to_vec()),
-                far_track_n: tracks.map(|(_, far)| far),
-                near_track_n: tracks.map(|(near, _)| near),
-                nonlinear: nl_sample,
-            });
-            let sent = sink(ev);
-            sample_timings.output_s += after_nonlinear.elapsed().as_secs_f64();
-            if sent.is_break() {
-                cancelled = true;
-                return ControlFlow::Break(());
+                    // The samples before t are still written, then the error.
+                    Some(Halt::WallTime) => wall_time_at = Some(t),
+                }
             }
-            ControlFlow::Continue(())
+            if !batch.is_empty() {
+                let clock = Instant::now();
+                if (clock - last_progress).as_secs_f64() >= PROGRESS_INTERVAL_S {
+                    last_progress = clock;
+                    let ev = Event::Progress(ProgressEvent {
+                        stage: "solution".into(),
+                        fraction: done as f64 / samples as f64,
+                        elapsed_s: (clock - loop_clock).as_secs_f64(),
+                    });
+                    if sink(ev).is_break() {
+                        cancelled = true;
+                        return ControlFlow::Break(());
+                    }
+                }
+                let nn = 2 * n;
+                for i in 0..batch.len() {
+                    let t = batch.t[i];
+                    let state = &mut batch.state[nn * i..nn * (i + 1)];
+                    exact.state_at(t, state);
+                    if state.iter().any(|v| !v.is_finite()) {
+                        stop = Some(solve_error_event(&SolveError::NonFinite { t }));
+                        batch.truncate(i);
+                        break;
+                    }
+                }
+                let after_exact = Instant::now();
+                sample_timings.exact_sampling_s += (after_exact - clock).as_secs_f64();
+                for (i, &t) in batch.t.iter().enumerate() {
+                    classical.displacement_on_grid(t, &mut batch.classical[n * i..n * (i + 1)]);
+                }
+                let after_classical = Instant::now();
+                sample_timings.classical_s += (after_classical - after_exact).as_secs_f64();
+                batch.tracks.clear();
+                for (i, &t) in batch.t.iter().enumerate() {
+                    let direct_q = has_direct.then(|| &batch.direct[n * i..n * (i + 1)]);
+                    batch.tracks.push(indicators.push(
+                        t,
+                        &batch.state[nn * i..nn * (i + 1)],
+                        direct_q,
+                        &batch.classical[n * i..n * (i + 1)],
+                    ));
+                }
+                let after_indicators = Instant::now();
+                sample_timings.indicators_s += (after_indicators - after_classical).as_secs_f64();
+                batch.nonlinear.clear();
+                if let Some(run) = nonlinear.as_mut() {
+                    for i in 0..batch.len() {
+                        let t = batch.t[i];
+                        match run.sample(t, &batch.state[nn * i..nn * i + n], &sys.coordinates) {
+                            Ok(s) => batch.nonlinear.push(s),
+                            Err(e) => {
+                                stop = Some(solve_error_event(&e));
+                                batch.truncate(i);
+                                break;
+                            }
+                        }
+                    }
+                }
+                let after_nonlinear = Instant::now();
+                sample_timings.nonlinear_s += (after_nonlinear - after_indicators).as_secs_f64();
+                let sent = match &mut out {
+                    SampleOutput::Events => (0..batch.len())
+                        .try_for_each(|i| sink(Event::Sample(batch.sample(i).to_event()))),
+                    SampleOutput::Batches(to) => {
+                        if batch.is_empty() {
+                            ControlFlow::Continue(())
+                        } else {
+                            to(&batch)
+                        }
+                    }
+                };
+                sample_timings.output_s += after_nonlinear.elapsed().as_secs_f64();
+                done += batch.len();
+                batch.truncate(0);
+                if sent.is_break() {
+                    cancelled = true;
+                    return ControlFlow::Break(());
+                }
+            }
+            if let Some(t) = wall_time_at {
+                stop = Some(wall_time_event(self.limits.max_wall_time_s, Some(t)));
+            }
+            if stop.is_some() {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
         };
 
         let solver = if has_direct {
@@ -836,8 +1013,10 @@ impl Prepared {
                 &req.direct,
                 &req.sampling,
                 self.limits.max_steps,
-                &mut |k, t, y| on_sample(k, t, Some(y)),
+                &mut |k, t, y| on_sample(Some((k, t, Some(y)))),
             );
+            // What an integration that ended early left buffered comes before its error.
+            let _ = on_sample(None);
             match result {
                 Ok(stats) => Some(stats),
                 Err(SolveError::Stopped) => None,
@@ -849,11 +1028,12 @@ impl Prepared {
                 }
             }
         } else {
-            for k in 0..self.samples() {
-                if on_sample(k, req.sampling.time(k), None).is_break() {
+            for k in 0..samples {
+                if on_sample(Some((k, req.sampling.time(k), None))).is_break() {
                     break;
                 }
             }
+            let _ = on_sample(None);
             None
         };
         let loop_s = loop_clock.elapsed().as_secs_f64();

@@ -5,7 +5,9 @@
 //! `critical::prepare`, with the default limits) and runs it on a thread of its own with a
 //! sink that appends each event to a log. Python reads the log while it grows (the events
 //! stream as they are computed), and at the end takes the samples as columns of f64 bytes
-//! (NumPy reads them without a copy) instead of one Python object per sample.
+//! (NumPy reads them without a copy) instead of one Python object per sample. A run hands
+//! its samples over in batches (`Prepared::run_batched`), which the log keeps as those
+//! columns directly; a sample's event is made of its row only when Python asks for it.
 //!
 //! The computation never holds the GIL; a Python thread that waits for it releases the
 //! GIL too, and checks for signals every [`POLL`]: Ctrl-C sets the run's cancel flag (the
@@ -14,10 +16,10 @@
 
 use excavator_dyn::critical::{self, CriticalStreamEvent};
 use excavator_dyn::error::InputError;
-use excavator_dyn::events::{Event, SampleEvent};
+use excavator_dyn::events::{Event, NonlinearSample, SampleView};
 use excavator_dyn::measure::{MeasureEvent, PreparedMeasurement};
 use excavator_dyn::model::Limits;
-use excavator_dyn::pipeline::{self, Control, Outcome};
+use excavator_dyn::pipeline::{self, Control, Outcome, SampleBatch};
 use excavator_dyn::problem::Problem;
 use excavator_dyn::sweep::{self, SweepEvent};
 use pyo3::prelude::*;
@@ -32,31 +34,81 @@ use std::time::{Duration, Instant};
 /// How often a waiting Python thread checks for signals (Ctrl-C).
 const POLL: Duration = Duration::from_millis(20);
 
-/// One event of any of the streams. Samples are stored as they come; the few large
-/// events (headers, summaries: up to a few hundred bytes inline) are boxed, so that a
-/// long run's log costs what its samples do.
+/// One event of any of the streams. A run's sample is its row in the log's [`Columns`];
+/// the other events are boxed, so that a long run's log costs what its samples do.
 enum Item {
-    Sample(SampleEvent),
+    /// Row of the run's sample in [`Columns`].
+    Sample(usize),
     Run(Box<Event>),
     Sweep(Box<SweepEvent>),
-    Measure(MeasureEvent),
+    Measure(Box<MeasureEvent>),
     Critical(Box<CriticalStreamEvent>),
-}
-
-impl Item {
-    fn of_run(e: Event) -> Item {
-        match e {
-            Event::Sample(s) => Item::Sample(s),
-            other => Item::Run(Box::new(other)),
-        }
-    }
 }
 
 /// A run's sample as `Event::Sample` writes it (`"event": "sample"` first).
 #[derive(Serialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 enum SampleLine<'a> {
-    Sample(&'a SampleEvent),
+    Sample(&'a excavator_dyn::events::SampleEvent),
+}
+
+/// A run's samples as they arrive, in columns: what their `sample` events carry.
+#[derive(Default)]
+struct Columns {
+    /// Coordinates per row.
+    n: usize,
+    t: Vec<f64>,
+    /// q of the exact solution, n per row.
+    exact: Vec<f64>,
+    /// q of the direct solution, n per row, once a sample has one.
+    direct: Option<Vec<f64>>,
+    /// Track reactions (near, far).
+    tracks: Vec<(Option<f64>, Option<f64>)>,
+    /// The nonlinear model's samples, up to the last row that has one.
+    nonlinear: Vec<Option<NonlinearSample>>,
+}
+
+impl Columns {
+    fn reserve(&mut self, rows: usize, n: usize) {
+        self.t.reserve(rows);
+        self.exact.reserve(rows * n);
+        self.tracks.reserve(rows);
+    }
+
+    /// Append one sample; its row.
+    fn push(&mut self, s: &SampleView<'_>) -> usize {
+        let row = self.t.len();
+        self.n = s.exact.len();
+        self.t.push(s.t);
+        self.exact.extend_from_slice(s.exact);
+        if let Some(d) = s.direct {
+            self.direct
+                .get_or_insert_with(|| Vec::with_capacity(self.exact.capacity()))
+                .extend_from_slice(d);
+        }
+        self.tracks.push((s.near_track_n, s.far_track_n));
+        if let Some(x) = s.nonlinear {
+            self.nonlinear.resize(row, None);
+            self.nonlinear.push(Some(x.clone()));
+        } else if !self.nonlinear.is_empty() {
+            self.nonlinear.push(None);
+        }
+        row
+    }
+
+    /// Row `i` as its sample event has it.
+    fn view(&self, i: usize) -> SampleView<'_> {
+        let n = self.n;
+        let (near, far) = self.tracks[i];
+        SampleView {
+            t: self.t[i],
+            exact: &self.exact[n * i..n * (i + 1)],
+            direct: self.direct.as_ref().map(|d| &d[n * i..n * (i + 1)]),
+            far_track_n: far,
+            near_track_n: near,
+            nonlinear: self.nonlinear.get(i).and_then(Option::as_ref),
+        }
+    }
 }
 
 impl Item {
@@ -71,7 +123,7 @@ impl Item {
                 SweepEvent::Error(_) => "error",
                 SweepEvent::Progress(_) => "progress",
             },
-            Item::Measure(e) => match e {
+            Item::Measure(e) => match &**e {
                 MeasureEvent::Measurement(_) => "measurement",
                 MeasureEvent::Sample(_) => "sample",
                 MeasureEvent::Summary(_) => "summary",
@@ -85,10 +137,13 @@ impl Item {
         }
     }
 
-    /// The event as the CLI writes it (one NDJSON line, without the newline).
-    fn to_json(&self) -> String {
+    /// The event as the CLI writes it (one NDJSON line, without the newline); a sample's
+    /// row is in `columns`.
+    fn to_json(&self, columns: &Columns) -> String {
         let text = match self {
-            Item::Sample(e) => serde_json::to_string(&SampleLine::Sample(e)),
+            Item::Sample(row) => {
+                serde_json::to_string(&SampleLine::Sample(&columns.view(*row).to_event()))
+            }
             Item::Run(e) => serde_json::to_string(e),
             Item::Sweep(e) => serde_json::to_string(e),
             Item::Measure(e) => serde_json::to_string(e),
@@ -116,6 +171,8 @@ struct End {
 
 struct Log {
     items: Vec<Item>,
+    /// The run's samples the `Item::Sample`s point into.
+    columns: Columns,
     end: Option<End>,
     /// The fewest items a waiting reader needs beyond (usize::MAX: none waits for an
     /// item): a push wakes readers only then, not on every sample.
@@ -126,6 +183,7 @@ impl Default for Log {
     fn default() -> Self {
         Log {
             items: Vec::new(),
+            columns: Columns::default(),
             end: None,
             wanted: usize::MAX,
         }
@@ -149,6 +207,21 @@ impl Shared {
     fn push(&self, item: Item) {
         let mut log = self.lock();
         log.items.push(item);
+        self.pushed(log);
+    }
+
+    /// A run's samples: into the columns, an item each, under one lock.
+    fn push_samples<'v>(&self, samples: impl IntoIterator<Item = SampleView<'v>>) {
+        let mut log = self.lock();
+        let Log { items, columns, .. } = &mut *log;
+        for s in samples {
+            items.push(Item::Sample(columns.push(&s)));
+        }
+        self.pushed(log);
+    }
+
+    /// Wake the readers that wait for what has just been pushed.
+    fn pushed(&self, log: MutexGuard<'_, Log>) {
         let wake = log.items.len() > log.wanted;
         drop(log);
         if wake {
@@ -196,30 +269,60 @@ impl Drop for Stream {
     }
 }
 
+/// What a computation writes its events to: the shared log, until it is cancelled.
+struct Logger {
+    shared: Arc<Shared>,
+    cancel: Arc<AtomicBool>,
+}
+
+impl Logger {
+    fn item(&self, item: Item) -> ControlFlow<()> {
+        if self.cancel.load(Ordering::Relaxed) {
+            return ControlFlow::Break(());
+        }
+        self.shared.push(item);
+        ControlFlow::Continue(())
+    }
+
+    fn samples<'v>(&self, samples: impl IntoIterator<Item = SampleView<'v>>) -> ControlFlow<()> {
+        if self.cancel.load(Ordering::Relaxed) {
+            return ControlFlow::Break(());
+        }
+        self.shared.push_samples(samples);
+        ControlFlow::Continue(())
+    }
+
+    fn batch(&self, batch: &SampleBatch) -> ControlFlow<()> {
+        self.samples((0..batch.len()).map(|i| batch.sample(i)))
+    }
+}
+
 /// A prepared computation, ready to run on its own thread.
-type Job = Box<dyn FnOnce(&Control, &mut dyn FnMut(Item) -> ControlFlow<()>) -> Outcome + Send>;
+type Job = Box<dyn FnOnce(&Control, &Logger) -> Outcome + Send>;
 
-/// A job, its control, and how many events it will log (room reserved at once, so that
-/// the log does not move while it grows).
-type Started = (Job, Control, usize);
+/// A job, its control, how many events it will log and how many coordinates a sample has
+/// (room reserved at once, so that the log does not move while it grows).
+type Started = (Job, Control, usize, usize);
 
-fn spawn((job, control, events): Started) -> PyResult<Stream> {
+fn spawn((job, control, events, dofs): Started) -> PyResult<Stream> {
     let shared = Arc::new(Shared::default());
-    shared.lock().items.reserve(events);
+    {
+        let mut log = shared.lock();
+        log.items.reserve(events);
+        if dofs > 0 {
+            log.columns.reserve(events, dofs);
+        }
+    }
     let cancel = Arc::clone(&control.cancel);
-    let log = Arc::clone(&shared);
+    let logger = Logger {
+        shared: Arc::clone(&shared),
+        cancel: Arc::clone(&control.cancel),
+    };
     std::thread::Builder::new()
         .name("excavator-dyn".into())
         .spawn(move || {
-            let flag = Arc::clone(&control.cancel);
-            let mut sink = |item: Item| {
-                if flag.load(Ordering::Relaxed) {
-                    return ControlFlow::Break(());
-                }
-                log.push(item);
-                ControlFlow::Continue(())
-            };
-            let end = match catch_unwind(AssertUnwindSafe(|| job(&control, &mut sink))) {
+            let log = &logger.shared;
+            let end = match catch_unwind(AssertUnwindSafe(|| job(&control, &logger))) {
                 Ok(outcome) => end_of(outcome),
                 Err(p) => End {
                     status: "failed",
@@ -243,11 +346,20 @@ fn problem_json(e: &InputError) -> String {
     serde_json::to_string(&Problem::from(e)).unwrap_or_else(|_| "{}".into())
 }
 
-/// A run's event to the stream, but its `progress` events: results carry none.
-fn forward_run(sink: &mut dyn FnMut(Item) -> ControlFlow<()>, e: Event) -> ControlFlow<()> {
+/// A run's event to the stream, but its `progress` events: results carry none. (Samples
+/// come as batches; a `sample` event is logged the same way, as its row.)
+fn forward_run(log: &Logger, e: Event) -> ControlFlow<()> {
     match e {
         Event::Progress(_) => ControlFlow::Continue(()),
-        e => sink(Item::of_run(e)),
+        Event::Sample(s) => log.samples([SampleView {
+            t: s.t,
+            exact: &s.exact,
+            direct: s.direct.as_deref(),
+            far_track_n: s.far_track_n,
+            near_track_n: s.near_track_n,
+            nonlinear: s.nonlinear.as_ref(),
+        }]),
+        e => log.item(Item::Run(Box::new(e))),
     }
 }
 
@@ -259,33 +371,37 @@ fn prepare(kind: &str, body: &[u8], workers: usize) -> Result<Option<Started>, S
         "run" | "modes" | "validate" => pipeline::prepare_bytes(body, &limits).map(|p| {
             let control = Control::new(p.limits.max_wall_time_s);
             let events = p.samples() + 8;
+            let dofs = p.coordinates().len();
             let job: Job = match kind {
-                "run" => Box::new(move |c, sink| p.run(c, &mut |e| forward_run(sink, e))),
-                "modes" => Box::new(move |c, sink| p.modes(c, &mut |e| forward_run(sink, e))),
+                "run" => Box::new(move |c, log| {
+                    p.run_batched(c, &mut |e| forward_run(log, e), &mut |b| log.batch(b))
+                }),
+                "modes" => Box::new(move |c, log| p.modes(c, &mut |e| forward_run(log, e))),
                 _ => return None,
             };
-            Some((job, control, events))
+            Some((job, control, events, dofs))
         }),
         "sweep" => sweep::prepare(body, &limits, None).map(|s| {
             let events = s.case_count() + 2;
-            let job: Job = Box::new(move |c, sink| {
+            let job: Job = Box::new(move |c, log| {
                 s.run(workers, c, &mut |e| match e {
                     // Progress is for streams a person watches; results carry none.
                     SweepEvent::Progress(_) => ControlFlow::Continue(()),
-                    e => sink(Item::Sweep(Box::new(e))),
+                    e => log.item(Item::Sweep(Box::new(e))),
                 })
             });
-            Some((job, Control::unlimited(), events))
+            Some((job, Control::unlimited(), events, 0))
         }),
         "measure" => PreparedMeasurement::parse(body, &limits).map(|m| {
             let events = m.series.t.len() + 2;
-            let job: Job = Box::new(move |_, sink| m.run(&mut |e| sink(Item::Measure(e))));
-            Some((job, Control::unlimited(), events))
+            let job: Job =
+                Box::new(move |_, log| m.run(&mut |e| log.item(Item::Measure(Box::new(e)))));
+            Some((job, Control::unlimited(), events, 0))
         }),
         "critical" => critical::prepare(body, &limits).map(|s| {
             let job: Job =
-                Box::new(move |c, sink| s.run(c, &mut |e| sink(Item::Critical(Box::new(e)))));
-            Some((job, Control::unlimited(), 32))
+                Box::new(move |c, log| s.run(c, &mut |e| log.item(Item::Critical(Box::new(e)))));
+            Some((job, Control::unlimited(), 32, 0))
         }),
         _ => return Err(unknown()),
     };
@@ -367,7 +483,11 @@ impl Stream {
 }
 
 fn bytes_of(values: &[f64]) -> Vec<u8> {
-    values.iter().flat_map(|v| v.to_ne_bytes()).collect()
+    let mut out = Vec::with_capacity(8 * values.len());
+    for v in values {
+        out.extend_from_slice(&v.to_ne_bytes());
+    }
+    out
 }
 
 #[pymethods]
@@ -383,7 +503,7 @@ impl Stream {
     ) -> PyResult<Option<String>> {
         self.wait_until(py, timeout_s, Some(index))?;
         let log = self.shared.lock();
-        Ok(log.items.get(index).map(Item::to_json))
+        Ok(log.items.get(index).map(|i| i.to_json(&log.columns)))
     }
 
     /// Wait for the end (None: until it comes). True once the computation has ended.
@@ -417,7 +537,7 @@ impl Stream {
         log.items
             .iter()
             .filter(|i| i.name() == name)
-            .map(Item::to_json)
+            .map(|i| i.to_json(&log.columns))
             .collect()
     }
 
@@ -429,11 +549,8 @@ impl Stream {
         let shared = &self.shared;
         let cols = py.detach(|| {
             let log = shared.lock();
-            let mut t = Vec::new();
-            let mut exact = Vec::new();
-            let mut direct: Option<Vec<f64>> = None;
-            let mut nonlinear: Option<Vec<f64>> = None;
-            let mut far: Option<Vec<f64>> = None;
+            let run = &log.columns;
+            let mut t = run.t.clone();
             let mut theta = Vec::new();
             let mut names: Vec<String> = Vec::new();
             let mut has_nonlinear = false;
@@ -444,48 +561,47 @@ impl Stream {
                             has_nonlinear = r.nonlinear.is_some();
                         }
                     }
-                    Item::Sample(s) => {
-                        let row = t.len();
-                        t.push(s.t);
-                        let n = s.exact.len();
-                        exact.extend_from_slice(&s.exact);
-                        if let Some(d) = &s.direct {
-                            direct.get_or_insert_with(Vec::new).extend_from_slice(d);
+                    Item::Measure(e) => match e.as_ref() {
+                        MeasureEvent::Measurement(h) => names = h.coordinates.clone(),
+                        MeasureEvent::Sample(s) => {
+                            t.push(s.t);
+                            theta.extend(
+                                names
+                                    .iter()
+                                    .map(|c| s.theta.get(c).copied().unwrap_or(f64::NAN)),
+                            );
                         }
-                        if has_nonlinear {
-                            let nl = nonlinear.get_or_insert_with(Vec::new);
-                            match &s.nonlinear {
-                                Some(x) => nl.extend_from_slice(&x.q),
-                                None => nl.extend(std::iter::repeat_n(f64::NAN, n)),
-                            }
-                        }
-                        match (s.far_track_n, far.as_mut()) {
-                            (Some(f), _) => far.get_or_insert_with(|| vec![f64::NAN; row]).push(f),
-                            (None, Some(col)) => col.push(f64::NAN),
-                            (None, None) => {}
-                        }
-                    }
-                    Item::Measure(MeasureEvent::Measurement(h)) => names = h.coordinates.clone(),
-                    Item::Measure(MeasureEvent::Sample(s)) => {
-                        t.push(s.t);
-                        theta.extend(
-                            names
-                                .iter()
-                                .map(|c| s.theta.get(c).copied().unwrap_or(f64::NAN)),
-                        );
-                    }
+                        MeasureEvent::Summary(_) => {}
+                    },
                     _ => {}
                 }
             }
+            let rows = run.t.len();
+            let nonlinear = has_nonlinear.then(|| {
+                let mut nl = Vec::with_capacity(rows * run.n);
+                for i in 0..rows {
+                    match run.nonlinear.get(i).and_then(Option::as_ref) {
+                        Some(x) => nl.extend_from_slice(&x.q),
+                        None => nl.extend(std::iter::repeat_n(f64::NAN, run.n)),
+                    }
+                }
+                nl
+            });
+            // Present once a sample has a far-track reaction; NaN in rows without one.
+            let far = run.tracks.iter().any(|(_, f)| f.is_some()).then(|| {
+                run.tracks
+                    .iter()
+                    .map(|(_, f)| f.unwrap_or(f64::NAN))
+                    .collect::<Vec<f64>>()
+            });
             [
-                ("t", Some(t)),
-                ("exact", Some(exact)),
-                ("direct", direct),
-                ("nonlinear", nonlinear),
-                ("far_track_n", far),
-                ("theta", Some(theta)),
+                ("t", Some(bytes_of(&t))),
+                ("exact", Some(bytes_of(&run.exact))),
+                ("direct", run.direct.as_deref().map(bytes_of)),
+                ("nonlinear", nonlinear.as_deref().map(bytes_of)),
+                ("far_track_n", far.as_deref().map(bytes_of)),
+                ("theta", Some(bytes_of(&theta))),
             ]
-            .map(|(k, v)| (k, v.map(|v| bytes_of(&v))))
         });
         let out = PyDict::new(py);
         for (k, v) in cols {
