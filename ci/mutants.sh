@@ -16,6 +16,10 @@
 # tests; MUTANT_TESTS="--lib --test report ..." narrows or widens that set, MUTANT_JOBS
 # runs that many mutants at once. Results: target/mutants/mutants.out/{caught,missed,
 # timeout,unviable}.txt.
+#
+# The same mutants from one build: `python3 ci/mutants_schemata.py` (every mutant behind a
+# run-time switch, one check and one build of the whole set, then only the tests per
+# mutant); this script stays the reference it is checked against.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 shard=${1:-0/1}
