@@ -20,6 +20,14 @@ tests the same mutants (the list `cargo mutants --list --json` gives) from a sin
 Mutants outside any function (constants) cannot be switched at run time; they are listed
 as "not switchable" and left to `ci/mutants.sh`.
 
+Checked against cargo-mutants on src/report/criteria.rs: the same verdicts (7 caught, 1
+unviable). Cost, measured on the 2-core machine: with all 1 043 mutants of src/report/*.rs and
+src/assembly/*.rs the first `cargo check` took 19 min (88 unviable), the second 35 min
+(borrow-checking every copy): copying whole bodies multiplies the compiler's work by the
+mutants per function (up to ~100). Switching at the expression (`a + b` →
+`if on(17) { a - b } else { a + b }`, which needs the operands' spans from a parser) is the
+way to make the full set cheap; until then run it on a few files at a time.
+
 Usage:
     python3 ci/mutants_schemata.py [--tree DIR] [--jobs N] [--tests "report pipeline ..."]
         [--lib] [--only REGEX] FILE...
