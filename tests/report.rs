@@ -656,3 +656,46 @@ fn no_lift_off_passes_below_the_lift_off_scale() {
         ("no_lift_off", Some(0.0), true)
     );
 }
+
+/// A decaying triangle wave through the peaks (t_k, A₀(−r)^k), t_k = P/4 + kP/2: linear
+/// between peaks, so the linear interpolation of each zero crossing is exact, and every
+/// crossing falls (P/2)/(1 + r) after its peak, P/2 apart; the mean spacing, doubled, is P
+/// to rounding. Sampled off the grid of the peaks, so each crossing lies inside a step. The
+/// peak, its time, the RMS and the damping time are recomputed by their definitions.
+#[test]
+fn signal_indicators_follow_their_definitions_on_an_exact_signal() {
+    let (p, r, a0, dt): (f64, f64, f64, f64) = (0.4, 0.8, 0.05, 0.0037);
+    let peak_t = |k: i32| p / 4.0 + f64::from(k) * p / 2.0;
+    let peak_a = |k: i32| a0 * (-r).powi(k);
+    let q_at = |t: f64| {
+        let k = ((t - p / 4.0) / (p / 2.0)).floor() as i32;
+        let (t0, t1) = (peak_t(k), peak_t(k + 1));
+        peak_a(k) + (peak_a(k + 1) - peak_a(k)) * (t - t0) / (t1 - t0)
+    };
+    let t: Vec<f64> = (0..1600).map(|i| f64::from(i) * dt).collect();
+    let q: Vec<f64> = t.iter().map(|&t| q_at(t)).collect();
+    let threshold = 0.05;
+    let s = excavator_dyn::report::signal_indicators(&t, &q, threshold, 0.0);
+
+    let (i_peak, peak) = q
+        .iter()
+        .map(|v| v.abs())
+        .enumerate()
+        .fold((0, 0.0), |b, (i, v)| if v > b.1 { (i, v) } else { b });
+    assert_eq!(s.peak, peak);
+    assert_eq!(s.peak_time_s, t[i_peak]);
+    let rms = (q.iter().map(|v| v * v).sum::<f64>() / q.len() as f64).sqrt();
+    assert!((s.rms - rms).abs() <= 1e-12 * rms, "rms {} vs {rms}", s.rms);
+    let last_above = t
+        .iter()
+        .zip(&q)
+        .rfind(|(_, v)| v.abs() > threshold * peak)
+        .map(|(&t, _)| t)
+        .unwrap();
+    assert_eq!(s.damping_time_s, last_above);
+    let period = s.period_s.expect("a period");
+    assert!(
+        (period - p).abs() <= 1e-9 * p,
+        "period {period} s against the exact {p} s"
+    );
+}
