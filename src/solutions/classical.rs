@@ -155,21 +155,11 @@ impl ClassicalModal {
     /// When `out` does not have n entries (a programming error, not user input).
     pub fn displacement_at(&self, t: f64, out: &mut [f64]) {
         assert_eq!(out.len(), self.shapes.nrows(), "displacement length");
-        out.iter_mut().for_each(|v| *v = 0.0);
-        let n = out.len();
-        if n == 0 {
-            return;
-        }
-        for (osc, shape) in self
-            .oscillators
-            .iter()
-            .zip(self.shapes.as_slice().chunks_exact(n))
-        {
-            let u = osc.displacement(t);
-            for (o, phi) in out.iter_mut().zip(shape) {
-                *o += phi * u;
-            }
-        }
+        superpose(
+            &self.shapes,
+            self.oscillators.iter().map(|o| o.displacement(t)),
+            out,
+        );
     }
 
     /// The same displacements as [`ClassicalModal::displacement_at`], for times that
@@ -213,22 +203,22 @@ impl ClassicalModal {
             }
             old => anchored(t, old.and_then(|g| g.step)),
         };
-        out.iter_mut().for_each(|v| *v = 0.0);
-        let n = out.len();
-        if n == 0 {
-            self.grid = Some(grid);
-            return;
-        }
-        for (x, shape) in grid
-            .states
-            .iter()
-            .zip(self.shapes.as_slice().chunks_exact(n))
-        {
-            let u = x[0];
-            for (o, phi) in out.iter_mut().zip(shape) {
-                *o += phi * u;
-            }
-        }
+        superpose(&self.shapes, grid.states.iter().map(|x| x[0]), out);
         self.grid = Some(grid);
+    }
+}
+
+/// out = Σ_j u_j φ_j: the modal displacements `u` (one per oscillator, in order) times the
+/// mode shapes (the columns of `shapes`), summed in the same order for every caller.
+fn superpose(shapes: &DMatrix<f64>, u: impl Iterator<Item = f64>, out: &mut [f64]) {
+    out.iter_mut().for_each(|v| *v = 0.0);
+    let n = out.len();
+    if n == 0 {
+        return;
+    }
+    for (u, shape) in u.zip(shapes.as_slice().chunks_exact(n)) {
+        for (o, phi) in out.iter_mut().zip(shape) {
+            *o += phi * u;
+        }
     }
 }
