@@ -139,11 +139,12 @@ async fn measurement_reconstructs_and_refuses_bad_rows() {
     let p: Value = r.json().await.unwrap();
     assert_eq!(p["errors"][0]["pointer"], "/series/1/c3");
 
+    // The server answers 413 before the body is in and closes, so a client that is still
+    // writing may see a broken pipe: read the answer off the wire instead.
     let big = vec![b' '; 2 << 20];
-    let r = s
-        .post_raw("/v1/measurements", "application/json", big)
-        .await;
-    assert_eq!(r.status(), StatusCode::PAYLOAD_TOO_LARGE);
+    let (code, ctype) = raw_post(&s.base, "/v1/measurements", &big).await;
+    assert_eq!(code, StatusCode::PAYLOAD_TOO_LARGE.as_u16());
+    assert_eq!(ctype, "application/problem+json");
 }
 
 /// The hostile corpus (tests/common/hostile.rs: tests/hostile/corpus.json, generated deep and
