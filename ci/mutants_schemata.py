@@ -6,11 +6,15 @@ release build of the crate and its test binaries per mutant, 30-60 s each here, 
 1 700 mutants of src/report/ and src/assembly/ would take a day on two cores. This script
 tests the same mutants (the list `cargo mutants --list --json` gives) from a single build:
 
-1. Every function that holds mutants gets its body copied once per mutant, each copy with
-   that one textual replacement, behind a switch read at run time:
-       fn f(..) -> T { match crate::mutant_switch::active() { 17 => { body₁₇ } … _ => { body } } }
-   `active()` reads `EXCAVATOR_DYN_MUTANT` once; unset, every function runs its own body.
-2. `cargo check` finds the copies that do not compile (cargo-mutants calls those
+1. `ci/mutants-schemata` (a small syn program) rewrites each mutated expression once, with
+   every mutant of it behind a switch read at run time, and its operands once:
+       a + b  →  (match ((a), (b)) { (l, r) => match active() { 17 => l - r, _ => l + r } })
+   (comparisons borrow their operands, `&&`/`||` keep short-circuiting, a function's
+   replaced value is an early `return`, a deleted match arm gets a guard; the table is in
+   that program's header). `active()` reads `EXCAVATOR_DYN_MUTANT` once; unset, every
+   expression computes what it did. Each rewrite is marked with comments in the generated
+   source, so a compile error's byte span names its mutants.
+2. `cargo check` finds the mutants that do not compile (cargo-mutants calls those
    "unviable"); they are dropped and the check repeated until the tree compiles.
 3. One `cargo test --no-run` builds the test binaries; each mutant then runs them with
    `EXCAVATOR_DYN_MUTANT=<id>` (child processes such as the CLI inherit it), stopping at the
@@ -20,13 +24,10 @@ tests the same mutants (the list `cargo mutants --list --json` gives) from a sin
 Mutants outside any function (constants) cannot be switched at run time; they are listed
 as "not switchable" and left to `ci/mutants.sh`.
 
-Checked against cargo-mutants on src/report/criteria.rs: the same verdicts (7 caught, 1
-unviable). Cost, measured on the 2-core machine: with all 1 043 mutants of src/report/*.rs and
-src/assembly/*.rs the first `cargo check` took 19 min (88 unviable), the second 35 min
-(borrow-checking every copy): copying whole bodies multiplies the compiler's work by the
-mutants per function (up to ~100). Switching at the expression (`a + b` →
-`if on(17) { a - b } else { a + b }`, which needs the operands' spans from a parser) is the
-way to make the full set cheap; until then run it on a few files at a time.
+An earlier version copied each mutated function's whole body once per mutant: the
+compiler's work then grew with mutants × body size (two `cargo check`s of 19 and 35 min for
+the 1 043 mutants of src/report/*.rs and src/assembly/*.rs). Rewriting at the expression
+keeps the generated code linear in the number of mutants.
 
 Usage:
     python3 ci/mutants_schemata.py [--tree DIR] [--jobs N] [--tests "report pipeline ..."]
@@ -61,120 +62,77 @@ pub fn active() -> u32 {
 """
 
 
-def line_offsets(text):
-    offs, pos = [0], 0
-    for line in text.splitlines(keepends=True):
-        pos += len(line)
-        offs.append(pos)
-    return offs
+TOOL_DIR = os.path.join(ROOT, "ci", "mutants-schemata")
+TOOL = os.path.join(ROOT, "target", "mutants-schemata", "release", "mutants-schemata")
 
 
-def to_offset(offs, text, lc):
-    """cargo-mutants' (line, column), 1-based, column in characters, to a string index."""
-    start = offs[lc["line"] - 1]
-    return start + lc["column"] - 1
-
-
-def body_start(text, fn_start, fn_end):
-    """Index of the `{` that opens the function body: the one matching the `}` at fn_end-1,
-    found by scanning forward with a small lexer (strings, chars, comments)."""
-    i, depth, stack = fn_start, 0, []
-    n = fn_end
-    while i < n:
-        c = text[i]
-        if text.startswith("//", i):
-            i = text.find("\n", i)
-            i = n if i < 0 else i
-            continue
-        if text.startswith("/*", i):
-            i = text.find("*/", i) + 2
-            continue
-        if c == '"' or (c == "r" and re.match(r'r#*"', text[i:i + 10]) and not text[i - 1].isalnum()):
-            if c == "r":
-                hashes = re.match(r"r(#*)\"", text[i:]).group(1)
-                close = '"' + hashes
-                i = text.find(close, i + 2 + len(hashes)) + len(close)
-                continue
-            i += 1
-            while text[i] != '"':
-                i += 2 if text[i] == "\\" else 1
-            i += 1
-            continue
-        if c == "'":
-            # char literal ('x', '\n', '\u{..}') or a lifetime ('a): a literal closes soon.
-            m = re.match(r"'(\\u\{[0-9a-fA-F]+\}|\\.|[^\\'])'", text[i:])
-            if m:
-                i += len(m.group(0))
-                continue
-        if c == "{":
-            stack.append(i)
-        elif c == "}":
-            o = stack.pop()
-            if i == fn_end - 1 and not stack:
-                return o
-        i += 1
-    raise ValueError("no body found")
+def build_tool():
+    """The rewriter (ci/mutants-schemata, syn): its own small build, in target/."""
+    env = dict(os.environ, CARGO_TARGET_DIR=os.path.join(ROOT, "target", "mutants-schemata"))
+    subprocess.check_call(["cargo", "build", "--release", "--quiet", "--manifest-path",
+                           os.path.join(TOOL_DIR, "Cargo.toml")], env=env)
 
 
 def generate(mutants, src_root, out_root, dropped):
-    """Write the switched sources; return {id: mutant} of the mutants in them."""
+    """Write the switched sources. Returns ({id: mutant} placed, [not switchable],
+    {file: {"E<k>": [ids]}})."""
     by_file = {m["file"]: [] for m in mutants}
-    placed = {}
-    not_switchable = []
+    placed, not_switchable, edits = {}, [], {}
     for m in mutants:
         if m["id"] in dropped:
             continue
         if m.get("function") is None:
-            not_switchable.append(m)
+            not_switchable.append(m)  # a constant: no run-time switch in a const context
             continue
         by_file.setdefault(m["file"], []).append(m)
     for path, ms in by_file.items():
         text = open(os.path.join(src_root, path), encoding="utf-8").read()
-        offs = line_offsets(text)
-        spans = {}
+        req = {"text": text, "mutants": [{k: m[k] for k in ("id", "genre", "span", "replacement")} for m in ms]}
+        r = subprocess.run([TOOL], input=json.dumps(req), capture_output=True, text=True, check=True)
+        out = json.loads(r.stdout)
+        refused = {int(k) for k in out["not_switchable"]}
         for m in ms:
-            f = m["function"]["span"]
-            fs, fe = to_offset(offs, text, f["start"]), to_offset(offs, text, f["end"])
-            spans.setdefault((fs, fe), []).append(m)
-        # Outermost functions only: a nested function's mutants become arms of its parent.
-        groups = {}
-        for (fs, fe), g in sorted(spans.items(), key=lambda kv: (kv[0][0], -kv[0][1])):
-            outer = next(((a, b) for (a, b) in groups if a <= fs and fe <= b), None)
-            groups.setdefault(outer or (fs, fe), []).extend(g)
-        edits = []
-        for (fs, fe), g in groups.items():
-            bs = body_start(text, fs, fe)
-            body = text[bs:fe]
-            arms = []
-            for m in g:
-                s = to_offset(offs, text, m["span"]["start"]) - bs
-                e = to_offset(offs, text, m["span"]["end"]) - bs
-                if not (0 < s <= e < len(body)):
-                    not_switchable.append(m)
-                    continue
-                mutated = body[:s] + m["replacement"] + body[e:]
-                arms.append(f"{m['id']} => {mutated}\n")
+            if m["id"] in refused:
+                m["why"] = out["not_switchable"][str(m["id"])]
+                not_switchable.append(m)
+            else:
                 placed[m["id"]] = m
-            if not arms:
-                continue
-            new = (f"{{ match crate::{SWITCH_MOD}::active() {{\n"
-                   + "".join(arms) + f"_ => {body}\n}} }}")
-            edits.append((bs, fe, new))
-        for bs, fe, new in sorted(edits, reverse=True):
-            text = text[:bs] + new + text[fe:]
-        dst = os.path.join(out_root, path)
-        open(dst, "w", encoding="utf-8").write(text)
-    return placed, not_switchable
+        edits[path] = out["edits"]
+        open(os.path.join(out_root, path), "w", encoding="utf-8").write(out["text"])
+    return placed, not_switchable, edits
 
 
-def arm_at(path_text_lines, line):
-    """The mutant id whose arm holds `line` (1-based) of a generated file."""
-    for k in range(line - 1, -1, -1):
-        m = re.match(r"^(\d+) => ", path_text_lines[k])
-        if m:
-            return int(m.group(1))
-        if path_text_lines[k].startswith("_ => ") or "crate::mutant_switch::active()" in path_text_lines[k]:
-            return None
+MARK = re.compile(rb"/\*<([EM]\d+)\*/|/\*([EM]\d+)>\*/")
+
+
+def marked_ranges(data):
+    """The (label, start, end) byte ranges of the rewriter's markers in a generated file."""
+    out, stack = [], []
+    for m in MARK.finditer(data):
+        if m.group(1):
+            stack.append((m.group(1).decode(), m.start()))
+        else:
+            label, start = stack.pop()
+            assert label == m.group(2).decode(), "markers nest"
+            out.append((label, start, m.end()))
+    return out
+
+
+def culprits(msg, tree, edits, cache):
+    """The mutants a compile error belongs to: the innermost marked range around one of its
+    spans (the primary spans first)."""
+    spans = sorted(msg["spans"], key=lambda sp: not sp.get("is_primary"))
+    for sp in spans:
+        f = sp["file_name"]
+        if f not in edits:
+            continue
+        if f not in cache:
+            cache[f] = marked_ranges(open(os.path.join(tree, f), "rb").read())
+        around = [r for r in cache[f] if r[1] <= sp["byte_start"] < r[2]]
+        if not around:
+            continue
+        label = min(around, key=lambda r: r[2] - r[1])[0]
+        return [int(label[1:])] if label[0] == "M" else edits[f][label]
     return None
 
 
@@ -199,9 +157,17 @@ def main():
     tree = os.path.abspath(args.tree)
     out = os.path.join(tree, "schemata-out")
     if not os.path.isdir(tree):
-        print(f"copying the repository to {tree} (cp -a, the target directory with it)", flush=True)
-        subprocess.check_call(["cp", "-a", ROOT, tree + ".tmp"])
-        os.rename(tree + ".tmp", tree)
+        # The tree may live inside target/: copy the repository without its target/, then
+        # the release build (cp -a keeps the mtimes, so the copy's build starts warm).
+        print(f"copying the repository to {tree} (cp -a, with target/release)", flush=True)
+        tmp = tree + ".tmp"
+        os.makedirs(os.path.join(tmp, "target"))
+        for entry in os.listdir(ROOT):
+            if entry not in ("target", ".git"):
+                subprocess.check_call(["cp", "-a", os.path.join(ROOT, entry), tmp])
+        if os.path.isdir(os.path.join(ROOT, "target", "release")):
+            subprocess.check_call(["cp", "-a", os.path.join(ROOT, "target", "release"), os.path.join(tmp, "target")])
+        os.rename(tmp, tree)
     os.makedirs(out, exist_ok=True)
     env = dict(os.environ, CARGO_PROFILE_RELEASE_INCREMENTAL="true", CARGO_PROFILE_RELEASE_DEBUG="1")
 
@@ -227,14 +193,15 @@ def main():
         fh.write(f"\n#[doc(hidden)]\npub mod {SWITCH_MOD};\n")
     open(os.path.join(tree, "src", f"{SWITCH_MOD}.rs"), "w").write(SWITCH_SRC)
 
+    build_tool()
     dropped = {}
     while True:
-        placed, not_switchable = generate(mutants, ROOT, tree, dropped)
+        placed, not_switchable, edits = generate(mutants, ROOT, tree, dropped)
         if args.skip_build:
             break
         t0 = time.time()
         chk = run(["cargo", "check", "--release", "--lib", "--message-format=json"], tree, env)
-        bad = set()
+        bad, cache = set(), {}
         for line in chk.stdout.splitlines():
             try:
                 msg = json.loads(line)
@@ -242,13 +209,12 @@ def main():
                 continue
             if msg.get("reason") != "compiler-message" or msg["message"]["level"] != "error":
                 continue
-            for sp in msg["message"]["spans"]:
-                if not sp.get("is_primary"):
-                    continue
-                lines = open(os.path.join(tree, sp["file_name"]), encoding="utf-8").read().splitlines()
-                mid = arm_at(lines, sp["line_start"])
-                if mid is None:
-                    sys.exit("a compile error outside any mutant's arm:\n" + msg["message"]["rendered"])
+            ids = culprits(msg["message"], tree, edits, cache)
+            if ids is None:
+                if not msg["message"]["spans"]:
+                    continue  # "aborting due to N previous errors"
+                sys.exit("a compile error outside any rewrite:\n" + msg["message"]["rendered"])
+            for mid in ids:
                 bad.add(mid)
                 dropped[mid] = msg["message"]["message"]
         print(f"check: {len(bad)} unviable dropped ({time.time() - t0:.0f} s)", flush=True)
