@@ -279,12 +279,11 @@ fn crosscheck_is_recomputed_from_the_two_streamed_solutions() {
     assert!(worst < 1e-5 && worst > 1e-9, "{worst:e}");
 }
 
-#[test]
-fn chamber_pressures_follow_the_volume_change() {
-    let r = run();
-    let mach = machine(&r.events);
-    let s = samples(&r.events);
-    let sum = summary(&r.events);
+/// Each chamber's summary against Δp = ∓E·A·Δc/V from the streamed exact solution.
+fn pressures_follow_the_volume_change(events: &[Event]) {
+    let mach = machine(events);
+    let s = samples(events);
+    let sum = summary(events);
     assert_eq!(sum.pressures.len(), 6);
     for (i, key) in ["boom", "stick", "bucket"].iter().enumerate() {
         let joint = i + 3;
@@ -343,6 +342,13 @@ fn chamber_pressures_follow_the_volume_change() {
             assert!(change > 1e6, "{name}: {change} Pa");
         }
     }
+}
+
+#[test]
+fn chamber_pressures_follow_the_volume_change() {
+    let r = run();
+    let sum = summary(&r.events);
+    pressures_follow_the_volume_change(&r.events);
     // docs/model.md §10: the paper's case drives the boom head to about 78 MPa and the rod
     // chamber to about −290 MPa in the linear model.
     let boom = |n: &str| sum.pressures.iter().find(|x| x.name == n).unwrap();
@@ -698,4 +704,312 @@ fn signal_indicators_follow_their_definitions_on_an_exact_signal() {
         (period - p).abs() <= 1e-9 * p,
         "period {period} s against the exact {p} s"
     );
+}
+
+// --- The indicators on constructed signals, against their definitions (docs/model.md §7):
+// the cases the machine's run never produces (ties, a band against noise, three crossings
+// only, crossings after the damping time, a coordinate that does not move).
+
+fn signal(f: impl Fn(f64) -> f64, dt: f64, n: usize) -> (Vec<f64>, Vec<f64>) {
+    let t: Vec<f64> = (0..n).map(|i| i as f64 * dt).collect();
+    let q = t.iter().map(|&t| f(t)).collect();
+    (t, q)
+}
+
+/// The zero crossings as docs/model.md §7 defines them, written out here: the linear
+/// interpolation between the two samples that straddle zero, counted once the signal has
+/// gone past ±band on the other side (never the first side it reaches).
+fn reference_crossings(t: &[f64], q: &[f64], band: f64) -> Vec<f64> {
+    let mut out = Vec::new();
+    let (mut side, mut pending, mut last) = (0, None, None::<(f64, f64)>);
+    for (&t, &q) in t.iter().zip(q) {
+        if let Some((t0, q0)) = last {
+            if q0.signum() != q.signum() || q == 0.0 {
+                pending = Some(t0 + (t - t0) * q0 / (q0 - q));
+            }
+        }
+        let now = if q > band {
+            1
+        } else if q < -band {
+            -1
+        } else {
+            side
+        };
+        if now != side {
+            if side != 0 {
+                out.extend(pending.take());
+            }
+            side = now;
+        }
+        if q != 0.0 {
+            last = Some((t, q));
+        }
+    }
+    out
+}
+
+fn reference_period(crossings: &[f64], damping_time: f64) -> Option<f64> {
+    let used: Vec<f64> = crossings
+        .iter()
+        .copied()
+        .filter(|&c| c <= damping_time)
+        .collect();
+    (used.len() >= 3).then(|| 2.0 * (used[used.len() - 1] - used[0]) / (used.len() - 1) as f64)
+}
+
+#[test]
+fn a_band_against_noise_counts_each_crossing_once_where_it_happens() {
+    // A damped sine (curved between samples, so where the interpolation is taken matters)
+    // with a ripple at 40× its frequency that crosses zero many times near each true
+    // crossing; band 0.2 (of 1) lets only the true crossings count.
+    let f = |t: f64| {
+        (-0.3 * t).exp() * (2.0 * std::f64::consts::PI * 1.3 * t + 0.4).sin()
+            + 0.03 * (2.0 * std::f64::consts::PI * 52.0 * t).sin()
+    };
+    let (t, q) = signal(f, 0.0011, 6000);
+    let band = 0.2;
+    let s = excavator_dyn::report::signal_indicators(&t, &q, 0.05, band);
+    let crossings = reference_crossings(&t, &q, band);
+    let want = reference_period(&crossings, s.damping_time_s).expect("a period");
+    let got = s.period_s.expect("a period");
+    println!(
+        "band {band}: {} crossings, period {got} s (reference {want} s)",
+        crossings.len()
+    );
+    assert!((got - want).abs() <= 1e-12 * want, "{got} vs {want}");
+    // The ripple's crossings are not counted: the period is the sine's, 1/1.3 s, to the
+    // sampling and the ripple.
+    assert!((got - 1.0 / 1.3).abs() < 0.01, "{got}");
+    // Without the band the ripple's crossings count and the period is the ripple's.
+    let raw = excavator_dyn::report::signal_indicators(&t, &q, 0.05, 0.0);
+    let all = reference_crossings(&t, &q, 0.0);
+    let raw_want = reference_period(&all, raw.damping_time_s).expect("a period");
+    println!(
+        "band 0: {} crossings, period {:?} s",
+        all.len(),
+        raw.period_s
+    );
+    assert!(
+        all.len() > 2 * crossings.len(),
+        "{} vs {}",
+        all.len(),
+        crossings.len()
+    );
+    assert!((raw.period_s.unwrap() - raw_want).abs() <= 1e-12 * raw_want);
+}
+
+#[test]
+fn ties_thresholds_and_the_fewest_crossings_follow_the_definitions() {
+    // The peak is the first sample of largest |q|: a later tie does not move its time.
+    let t = [0.0, 1.0, 2.0, 3.0, 4.0];
+    let s = excavator_dyn::report::signal_indicators(&t, &[0.0, 1.0, -1.0, 1.0, 0.5], 0.05, 0.0);
+    assert_eq!((s.peak, s.peak_time_s), (1.0, 1.0));
+    // The damping time is the last sample strictly above threshold × peak (0.5 × 1 = 0.5,
+    // exactly representable): a sample at exactly 0.5 is not above it.
+    let s = excavator_dyn::report::signal_indicators(&t, &[1.0, 0.5, 0.25, 0.5, 0.0], 0.5, 0.0);
+    assert_eq!(s.damping_time_s, 0.0);
+    // Three crossings are the fewest that give a period; two give none.
+    let f = |t: f64| (std::f64::consts::PI * t - 0.5).sin(); // zeros at (k π + 0.5)/π
+    let (t3, q3) = signal(f, 0.01, 250); // t < 2.5: zeros near 0.16, 1.16 and 2.16
+    let c = reference_crossings(&t3, &q3, 0.0);
+    assert_eq!(c.len(), 3, "{c:?}");
+    let s = excavator_dyn::report::signal_indicators(&t3, &q3, 0.0, 0.0);
+    let p = s.period_s.expect("three crossings give a period");
+    assert!((p - 2.0).abs() < 1e-3, "{p}");
+    let s = excavator_dyn::report::signal_indicators(&t3[..200], &q3[..200], 0.0, 0.0);
+    assert_eq!(s.period_s, None, "two crossings give no period");
+}
+
+#[test]
+fn crossings_after_the_damping_time_do_not_set_the_period() {
+    // 2 Hz decaying below 5 % of its peak by t ≈ 3 s, then a residue at 7 Hz: the period
+    // is the 2 Hz motion's, not the residue's.
+    let f = |t: f64| {
+        if t < 3.0 {
+            (-t).exp() * (4.0 * std::f64::consts::PI * t + 0.3).sin()
+        } else {
+            1e-4 * (14.0 * std::f64::consts::PI * t).sin()
+        }
+    };
+    let (t, q) = signal(f, 0.001, 8000);
+    let s = excavator_dyn::report::signal_indicators(&t, &q, 0.05, 0.0);
+    assert!(s.damping_time_s < 3.0, "{}", s.damping_time_s);
+    let p = s.period_s.expect("a period");
+    assert!((p - 0.5).abs() < 2e-3, "{p}");
+}
+
+#[test]
+fn relative_differences_use_the_floor_and_never_divide_by_zero() {
+    use excavator_dyn::report::Indicators;
+    let names = vec!["a".to_string(), "b".to_string(), "c".to_string()];
+    let mut ind = Indicators::new(names, 0.05, true, None);
+    // a moves by up to 2, b barely (1e-12), c not at all; the classical solution is off by
+    // 1e-6 on a, 1e-13 on b and 3e-14 on c, the direct one by 2e-6 on a only.
+    for k in 0..100 {
+        let t = k as f64 * 0.01;
+        let s = (7.0 * t).sin();
+        let exact = [2.0 * s, 1e-12 * s, 0.0];
+        let direct = [exact[0] + 2e-6 * s, exact[1], 0.0];
+        let classical = [exact[0] - 1e-6 * s, exact[1] + 1e-13 * s, 3e-14 * s];
+        ind.push(t, &exact, Some(&direct), &classical);
+    }
+    let sum = ind.finish();
+    let max_a = (0..100)
+        .map(|k| (2.0 * (7.0 * k as f64 * 0.01).sin()).abs())
+        .fold(0.0, f64::max);
+    let max_s = max_a / 2.0;
+    let floor = RELATIVE_FLOOR * max_a;
+    let close = |got: f64, want: f64| (got - want).abs() <= 1e-9 * want;
+    let c = &sum.coordinates;
+    // a against its own maximum; b against the floor (its maximum is below it); c has no
+    // motion at all, so its difference is taken against the floor too.
+    assert!(
+        close(c["a"].classical_rel_diff, 1e-6 * max_s / max_a),
+        "{:?}",
+        c["a"]
+    );
+    assert!(
+        close(c["b"].classical_rel_diff, 1e-13 * max_s / floor),
+        "{:?}",
+        c["b"]
+    );
+    assert!(
+        close(c["c"].classical_rel_diff, 3e-14 * max_s / floor),
+        "{:?}",
+        c["c"]
+    );
+    assert!(close(
+        c["a"].crosscheck_rel_diff.unwrap(),
+        2e-6 * max_s / max_a
+    ));
+    assert_eq!(c["b"].crosscheck_rel_diff, Some(0.0));
+    assert!(close(sum.classical.max_rel_diff, 1e-13 * max_s / floor));
+
+    // Nothing moves anywhere: no scale at all, the difference is reported as it is.
+    let mut ind = Indicators::new(vec!["x".into()], 0.05, false, None);
+    for k in 0..10 {
+        ind.push(k as f64, &[0.0], None, &[1e-15]);
+    }
+    let sum = ind.finish();
+    assert_eq!(sum.coordinates["x"].classical_rel_diff, 1e-15);
+    assert_eq!(sum.coordinates["x"].crosscheck_rel_diff, None);
+}
+
+#[test]
+fn rest_pressures_keep_the_force_with_the_unloaded_chamber_at_the_base_pressure() {
+    use excavator_dyn::assembly::Chamber;
+    let chamber = |name: &str, p: f64, area: f64| Chamber {
+        name: name.into(),
+        coordinate: 3,
+        static_pressure_pa: p,
+        dp_per_rad: 0.0,
+        area_m2: area,
+        relief_pa: 35e6,
+    };
+    let pb = 0.5e6;
+    let (a1, a2) = (0.0113, 0.0064);
+    // A pushing cylinder (head loaded) and a pulling one (rod loaded).
+    for (p1, p2) in [(9e6, 0.0), (0.0, 4e6)] {
+        let pair = [chamber("head", p1, a1), chamber("rod", p2, a2)];
+        let rest = excavator_dyn::report::rest_pressures(&pair, pb);
+        let force = p1 * a1 - p2 * a2;
+        let kept = rest[0] * a1 - rest[1] * a2;
+        assert!(
+            (kept - force).abs() <= 1e-9 * force.abs(),
+            "{rest:?}: {kept} vs {force}"
+        );
+        let unloaded = if force >= 0.0 { rest[1] } else { rest[0] };
+        assert_eq!(unloaded, pb, "{rest:?}");
+    }
+}
+
+/// The default run mirrored (θ̇3(0) = +2 rad/s): in a linear model every deviation changes
+/// sign, so the loaded chambers' largest change is now on the low side, and the summary's
+/// largest change must come from the minimum. Nothing moving at all (no disturbance): the
+/// far track stays at its static reaction, margin 1, no lift-off scale, and every
+/// indicator is zero.
+#[test]
+fn mirrored_and_still_runs_follow_the_same_definitions() {
+    let mut req = request();
+    req.direct.method = DirectMethod::None;
+    req.initial
+        .as_mut()
+        .unwrap()
+        .velocity
+        .insert("theta3".into(), 2.0);
+    let prepared = pipeline::prepare(req.clone(), &Limits::default()).expect("valid");
+    let (events, outcome) = pipeline::collect(&prepared, &Control::unlimited());
+    assert_eq!(outcome, Outcome::Completed { verdict: None });
+    pressures_follow_the_volume_change(&events);
+    let sum = summary(&events);
+    let head = sum
+        .pressures
+        .iter()
+        .find(|p| p.name == "boom head")
+        .unwrap();
+    assert!(
+        head.static_pa - head.min_pa > head.max_pa - head.static_pa,
+        "the boom head's largest change is below its static pressure: {head:?}"
+    );
+
+    req.initial.as_mut().unwrap().velocity.clear();
+    req.initial.as_mut().unwrap().displacement.clear();
+    let prepared = pipeline::prepare(req, &Limits::default()).expect("valid");
+    let (events, outcome) = pipeline::collect(&prepared, &Control::unlimited());
+    assert_eq!(outcome, Outcome::Completed { verdict: None });
+    let sum = summary(&events);
+    let st = sum.stability.as_ref().unwrap();
+    assert_eq!(st.far_track_min_n, st.far_track_static_n, "{st:?}");
+    assert_eq!(
+        (st.margin, st.lift_off, st.lift_off_scale),
+        (1.0, false, None)
+    );
+    for (name, c) in &sum.coordinates {
+        assert_eq!((c.peak, c.rms, c.period_s), (0.0, 0.0, None), "{name}");
+        assert_eq!(c.classical_rel_diff, 0.0, "{name}");
+    }
+    for p in &sum.pressures {
+        assert_eq!(
+            (p.min_pa, p.max_pa, p.max_abs_change_pa),
+            (p.static_pa, p.static_pa, 0.0)
+        );
+    }
+}
+
+/// Proportional damping (F = αM + βK): the classical modal solution of eq. 18 is then exact,
+/// so the reported classical difference is round-off; with the damping made
+/// nonproportional it is not (docs/model.md §7).
+#[test]
+fn classical_difference_is_round_off_exactly_when_damping_is_proportional() {
+    let m = [[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.5]];
+    let k = [[60.0, -20.0, 0.0], [-20.0, 50.0, -30.0], [0.0, -30.0, 40.0]];
+    let (alpha, beta) = (0.3, 0.004);
+    let mut f = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            f[i][j] = alpha * m[i][j] + beta * k[i][j];
+        }
+    }
+    let req = |f: [[f64; 3]; 3]| -> RunRequest {
+        serde_json::from_value(serde_json::json!({
+            "model": {"kind": "matrices", "coordinates": ["x1", "x2", "x3"], "M": m, "F": f, "K": k},
+            "initial": {"displacement": {"x1": 0.01}, "velocity": {"x3": -0.2}},
+            "sampling": {"t_end_s": 5.0, "interval_s": 0.01},
+            "direct": {"method": "none"}
+        }))
+        .expect("a request")
+    };
+    let classical = |req: RunRequest| {
+        let prepared = pipeline::prepare(req, &Limits::default()).expect("valid");
+        let (events, outcome) = pipeline::collect(&prepared, &Control::unlimited());
+        assert_eq!(outcome, Outcome::Completed { verdict: None });
+        summary(&events).classical_modal.max_rel_diff
+    };
+    let proportional = classical(req(f));
+    f[0][1] += 0.2;
+    f[1][0] += 0.2;
+    let not = classical(req(f));
+    println!("classical vs exact: proportional {proportional:e}, not {not:e}");
+    assert!(proportional < 1e-10, "{proportional:e}");
+    assert!(not > 1e-3, "{not:e}");
 }
