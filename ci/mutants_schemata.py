@@ -269,7 +269,7 @@ def main():
 
     results_path = os.path.join(out, "results.json")
     results = json.load(open(results_path)) if os.path.exists(results_path) else {}
-    todo = [m for m in placed.values() if m["name"] not in results or results[m["name"]]["outcome"] in ("unviable",)]
+    todo = [m for m in placed.values() if m["name"] not in results]
     todo.sort(key=lambda m: (not m["file"].startswith("src/report/"), m["id"]))
     done = 0
     with cf.ThreadPoolExecutor(args.jobs) as pool:
@@ -287,9 +287,37 @@ def main():
     missed = [m for m in placed.values() if results.get(m["name"], {}).get("outcome") == "missed"
               and not results[m["name"]].get("deferred_done")]
     if deferred and missed:
+        # The slow binaries test by test, fastest first (timed once on the unmutated build),
+        # so that a mutant is caught by the cheapest test that can catch it; each test may
+        # take five times its own time (and 10 s) before it counts as a timeout.
+        singles = []
+        for name, exe in deferred:
+            listed = run([exe, "--list"], tree).stdout
+            for t in re.findall(r"^(\S+): test$", listed, re.M):
+                t0 = time.time()
+                r = subprocess.run([exe, "--exact", t, "-q"], cwd=tree, capture_output=True, text=True)
+                if r.returncode != 0:
+                    sys.exit(f"the unmutated build fails {name}::{t}")
+                singles.append((time.time() - t0, name, exe, t))
+        singles.sort()
+        print("pass 2 tests, fastest first: " + ", ".join(f"{n}::{t} {s:.1f} s" for s, n, _, t in singles), flush=True)
+
+        def test_singles(mid):
+            e = dict(os.environ, EXCAVATOR_DYN_MUTANT=str(mid))
+            t0 = time.time()
+            for secs, name, exe, t in singles:
+                try:
+                    r = subprocess.run([exe, "--exact", t, "-q"], cwd=tree, env=e,
+                                       timeout=max(10.0, 5 * secs), capture_output=True, text=True)
+                except subprocess.TimeoutExpired:
+                    return ("timeout", f"{name}::{t}", time.time() - t0)
+                if r.returncode != 0:
+                    return ("caught", f"{name}::{t}", time.time() - t0)
+            return ("missed", None, time.time() - t0)
+
         print(f"pass 2: {len(missed)} missed mutants against " + " ".join(n for n, _ in deferred), flush=True)
         with cf.ThreadPoolExecutor(args.jobs) as pool:
-            futs = {pool.submit(test, m["id"], deferred): m for m in missed}
+            futs = {pool.submit(test_singles, m["id"]): m for m in missed}
             for f in cf.as_completed(futs):
                 m = futs[f]
                 outcome, by, secs = f.result()
