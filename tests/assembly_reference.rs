@@ -232,3 +232,90 @@ fn modes_of_the_default_machine() {
         boom.frequency_hz
     );
 }
+
+/// The slew axis is vertical through O2; on the default machine O2 sits above O1 (L1's
+/// s = (0, 0.47) m), so a slew term measured from x = 0 instead of the axis would go unseen.
+/// With O2 moved 0.12 m off O1 every matrix must still be the reference's.
+#[test]
+fn an_off_centre_slew_axis_is_taken_where_it_is() {
+    let mut model = default_model(80.0);
+    model.members[0].s_m[0] = 0.12;
+    let (sys, asm) = build(&model);
+    let r = reference(&model, &asm);
+    assert_entrywise("M", &sys.m, &r.mass_matrix());
+    assert_entrywise("K", &sys.k, &r.stiffness_matrix());
+    assert_entrywise("F", &sys.f, &r.damping_matrix());
+    // The platform carries the manipulator with it: every turning mass keeps its distance
+    // to the axis, so M22 is the centred machine's (and a slew term taken about O1 instead
+    // of O2 would have changed it).
+    let centred = build(&default_model(80.0)).0;
+    assert!(
+        (sys.m[(2, 2)] - centred.m[(2, 2)]).abs() <= 1e-12 * centred.m[(2, 2)],
+        "M22 {} vs {}",
+        sys.m[(2, 2)],
+        centred.m[(2, 2)]
+    );
+}
+
+/// docs/model.md §6: statically unstable when the static stability ratio is below 1 or the
+/// far track would have to pull; exactly 1 and exactly 0 N are the limits, still standing.
+#[test]
+fn statically_unstable_means_ratio_below_one_or_a_pulling_far_track() {
+    let (_, asm) = build(&default_model(80.0));
+    let base = asm.statics.clone();
+    assert!(!base.statically_unstable(), "{base:?}");
+    let with = |ratio: f64, far: f64| {
+        let mut s = base.clone();
+        s.stability_ratio = ratio;
+        s.far_track_n = far;
+        s.statically_unstable()
+    };
+    assert!(with(0.9, 1e4));
+    assert!(with(1.5, -1.0));
+    assert!(with(0.9, -1.0));
+    assert!(!with(1.0, 1e4));
+    assert!(!with(1.5, 0.0));
+    assert!(!with(f64::INFINITY, 1e4));
+}
+
+/// The derived table is what a reviewer checks the assembly by: its per-joint stiffness and
+/// damping rows (eqs. 10, 15) and the gravity Hessian's diagonal must add up to the
+/// assembled K and F diagonals of the cylinder joints; the pose drawing's mass centre must be
+/// the one the track reactions follow from.
+#[test]
+fn the_derived_table_adds_up_to_the_assembled_matrices() {
+    let model = default_model(80.0);
+    let (sys, asm) = build(&model);
+    let row = |name: &str| {
+        asm.derived
+            .iter()
+            .find(|d| d.name == name)
+            .unwrap_or_else(|| panic!("no derived row {name}"))
+            .value
+    };
+    for j in 3..6 {
+        let k = row(&format!("k_{j}")) + row(&format!("K_grav_{j}{j}"));
+        let b = row(&format!("b_{j}"));
+        println!(
+            "joint {j}: k {k:e} vs K {:e}, b {b:e} vs F {:e}",
+            sys.k[(j, j)],
+            sys.f[(j, j)]
+        );
+        assert!(
+            (k - sys.k[(j, j)]).abs() <= 1e-9 * sys.k[(j, j)].abs(),
+            "K_{j}{j}"
+        );
+        assert!(
+            (b - sys.f[(j, j)]).abs() <= 1e-9 * sys.f[(j, j)].abs(),
+            "F_{j}{j}"
+        );
+    }
+    // The drawing's mass centre carries the weight's moment about the track centre, which
+    // splits the weight between the tracks: near − far = W x_c / a (docs/model.md §6).
+    let st = &asm.statics;
+    let a = asm.geometry.half_gauge_m;
+    let x_c = (st.near_track_n - st.far_track_n) * a / st.weight_n;
+    let got = asm.geometry.mass_centre_m[0];
+    println!("mass centre x: drawing {got} m, from the reactions {x_c} m");
+    assert!((got - x_c).abs() <= 1e-9 * x_c.abs(), "{got} vs {x_c}");
+}
