@@ -712,3 +712,40 @@ fn machine_out_of_any_physical_scale_is_refused_before_running() {
         }
     }
 }
+
+/// docs/model.md §4: at the pose each cylinder must lie inside its stroke, on both sides, and
+/// each chamber must hold oil (eq. 12 divides by its volume): a cylinder at its stroke end
+/// with no dead volume there is refused at that dead volume.
+#[test]
+fn the_pose_is_checked_against_both_stroke_ends_and_the_chamber_volumes() {
+    let base = default_model(80.0);
+    let (_, asm) = build(&base);
+    let c3 = derived(&asm, "c3");
+    let mut m = base.clone();
+    m.cylinders.boom.c_min_m = c3 + 0.01;
+    let v = violations(&m);
+    assert!(has(&v, "/model/pose_deg/theta3", "outside its stroke"), "{v:?}");
+    let mut m = base.clone();
+    m.cylinders.boom.c_max_m = c3 - 0.01;
+    let v = violations(&m);
+    assert!(has(&v, "/model/pose_deg/theta3", "outside its stroke"), "{v:?}");
+    // At the stroke end exactly, with a dead volume: accepted; without: refused there.
+    let mut m = base.clone();
+    m.cylinders.boom.c_min_m = c3;
+    build(&m);
+    m.cylinders.boom.dead_volume_head_m3 = 0.0;
+    let v = violations(&m);
+    assert!(
+        has(&v, "/model/cylinders/boom/dead_volume_head_m3", "holds no oil"),
+        "{v:?}"
+    );
+    let mut m = base.clone();
+    m.cylinders.boom.c_max_m = c3;
+    build(&m);
+    m.cylinders.boom.dead_volume_rod_m3 = 0.0;
+    let v = violations(&m);
+    assert!(
+        has(&v, "/model/cylinders/boom/dead_volume_rod_m3", "holds no oil"),
+        "{v:?}"
+    );
+}
