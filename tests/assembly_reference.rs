@@ -319,3 +319,41 @@ fn the_derived_table_adds_up_to_the_assembled_matrices() {
     println!("mass centre x: drawing {got} m, from the reactions {x_c} m");
     assert!((got - x_c).abs() <= 1e-9 * x_c.abs(), "{got} vs {x_c}");
 }
+
+/// The cylinders' own masses (none on the default machine), lumped half at each end: the
+/// base pin, and the rod pin or the four-bar's joint J (docs/model.md §2). Every matrix and
+/// the static reactions must still be the reference's, and M must change by more than the
+/// tolerance, so that a lost or misplaced half cannot pass.
+#[test]
+fn cylinder_masses_count_at_both_ends() {
+    let mut model = default_model(80.0);
+    model.cylinders.boom.mass_kg = 160.0; // n_c = 2 on this machine
+    model.cylinders.stick.mass_kg = 190.0;
+    model.cylinders.bucket.mass_kg = 95.0; // through the four-bar
+    let (sys, asm) = build(&model);
+    let r = reference(&model, &asm);
+    assert_entrywise("M", &sys.m, &r.mass_matrix());
+    assert_entrywise("K", &sys.k, &r.stiffness_matrix());
+    assert_entrywise("F", &sys.f, &r.damping_matrix());
+    let (near, far) = r.static_reactions();
+    let st = &asm.statics;
+    assert!(
+        (st.near_track_n - near).abs() <= 1e-9 * near,
+        "near {} vs {near}",
+        st.near_track_n
+    );
+    assert!(
+        (st.far_track_n - far).abs() <= 1e-9 * far.abs(),
+        "far {} vs {far}",
+        st.far_track_n
+    );
+    let bare = build(&default_model(80.0)).0;
+    for j in [2, 3, 4, 5] {
+        assert!(
+            (sys.m[(j, j)] - bare.m[(j, j)]).abs() > 1e-4 * bare.m[(j, j)],
+            "M{j}{j} {} vs {}",
+            sys.m[(j, j)],
+            bare.m[(j, j)]
+        );
+    }
+}

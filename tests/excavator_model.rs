@@ -724,11 +724,17 @@ fn the_pose_is_checked_against_both_stroke_ends_and_the_chamber_volumes() {
     let mut m = base.clone();
     m.cylinders.boom.c_min_m = c3 + 0.01;
     let v = violations(&m);
-    assert!(has(&v, "/model/pose_deg/theta3", "outside its stroke"), "{v:?}");
+    assert!(
+        has(&v, "/model/pose_deg/theta3", "outside its stroke"),
+        "{v:?}"
+    );
     let mut m = base.clone();
     m.cylinders.boom.c_max_m = c3 - 0.01;
     let v = violations(&m);
-    assert!(has(&v, "/model/pose_deg/theta3", "outside its stroke"), "{v:?}");
+    assert!(
+        has(&v, "/model/pose_deg/theta3", "outside its stroke"),
+        "{v:?}"
+    );
     // At the stroke end exactly, with a dead volume: accepted; without: refused there.
     let mut m = base.clone();
     m.cylinders.boom.c_min_m = c3;
@@ -736,7 +742,11 @@ fn the_pose_is_checked_against_both_stroke_ends_and_the_chamber_volumes() {
     m.cylinders.boom.dead_volume_head_m3 = 0.0;
     let v = violations(&m);
     assert!(
-        has(&v, "/model/cylinders/boom/dead_volume_head_m3", "holds no oil"),
+        has(
+            &v,
+            "/model/cylinders/boom/dead_volume_head_m3",
+            "holds no oil"
+        ),
         "{v:?}"
     );
     let mut m = base.clone();
@@ -745,7 +755,11 @@ fn the_pose_is_checked_against_both_stroke_ends_and_the_chamber_volumes() {
     m.cylinders.boom.dead_volume_rod_m3 = 0.0;
     let v = violations(&m);
     assert!(
-        has(&v, "/model/cylinders/boom/dead_volume_rod_m3", "holds no oil"),
+        has(
+            &v,
+            "/model/cylinders/boom/dead_volume_rod_m3",
+            "holds no oil"
+        ),
         "{v:?}"
     );
 }

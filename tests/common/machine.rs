@@ -61,9 +61,6 @@ pub struct Machine<'a> {
 impl<'a> Machine<'a> {
     pub fn new(model: &'a ExcavatorModel, e: f64, eta: f64) -> Self {
         assert!(model.payload.is_none(), "the reference has no payload");
-        for (_, c) in model.cylinders.iter() {
-            assert_eq!(c.mass_kg, 0.0, "the reference lumps no cylinder masses");
-        }
         Machine { model, e, eta }
     }
 
@@ -92,27 +89,20 @@ impl<'a> Machine<'a> {
         add(pose.joint[i], turn(pose.phi[i], self.model.members[i].t_m))
     }
 
-    /// X of the slew axis (through O2).
-    pub fn axis(&self, pose: &Pose) -> f64 {
-        pose.joint[1][0]
-    }
-
     fn cylinder(&self, i: usize) -> &Cylinder {
         let c = &self.model.cylinders;
         [&c.boom, &c.stick, &c.bucket][i]
     }
 
-    /// Pin-to-pin length of cylinder i (0 boom, 1 stick, 2 bucket) at q.
-    pub fn length(&self, i: usize, q: &[f64; 6]) -> f64 {
-        let pose = self.pose(q);
+    /// The base end of cylinder i (0 boom, 1 stick, 2 bucket) and its rod end: the rod pin,
+    /// or the four-bar's joint J, where the connecting and the guide link meet.
+    fn ends(&self, pose: &Pose, i: usize) -> (V2, V2) {
         match &self.cylinder(i).attachment {
-            Attachment::Pins { base, rod } => {
-                norm(sub(Self::at(&pose, rod), Self::at(&pose, base)))
-            }
+            Attachment::Pins { base, rod } => (Self::at(pose, base), Self::at(pose, rod)),
             Attachment::FourBar(fb) => {
                 // Triangle G-J-K: the angle at G from the law of cosines, J on the given side.
-                let g = Self::at(&pose, &fb.guide_pivot);
-                let k = Self::at(&pose, &fb.bucket_pin);
+                let g = Self::at(pose, &fb.guide_pivot);
+                let k = Self::at(pose, &fb.bucket_pin);
                 let gk = sub(k, g);
                 let d = norm(gk);
                 let (gj, jk) = (fb.guide_link_m, fb.connecting_link_m);
@@ -123,10 +113,29 @@ impl<'a> Machine<'a> {
                 };
                 let dir = gk[1].atan2(gk[0]) + side * beta;
                 let j = add(g, [gj * dir.cos(), gj * dir.sin()]);
-                norm(sub(j, Self::at(&pose, &fb.base)))
+                (Self::at(pose, &fb.base), j)
             }
             Attachment::MomentArm { .. } => panic!("the reference covers pins and four-bars"),
         }
+    }
+
+    /// Pin-to-pin length of cylinder i at q.
+    pub fn length(&self, i: usize, q: &[f64; 6]) -> f64 {
+        let (base, rod) = self.ends(&self.pose(q), i);
+        norm(sub(rod, base))
+    }
+
+    /// The cylinders' masses, lumped half at each end (n_c cylinders each): (mass, point in
+    /// the plane). Every cylinder end turns with the platform.
+    fn lumped(&self, pose: &Pose) -> Vec<(f64, V2)> {
+        (0..3)
+            .filter(|&i| self.cylinder(i).mass_kg > 0.0)
+            .flat_map(|i| {
+                let half = 0.5 * self.cylinder(i).mass_kg * self.count(i);
+                let (base, rod) = self.ends(pose, i);
+                [(half, base), (half, rod)]
+            })
+            .collect()
     }
 
     /// ∂c_i/∂θ_(i+3) at the pose by central differences.
@@ -212,7 +221,13 @@ impl<'a> Machine<'a> {
         if i == 0 {
             return [c[0], 0.0, c[1]];
         }
-        let axis = self.axis(&pose);
+        Self::slewed(&pose, q, c)
+    }
+
+    /// A point of the upper structure, in the plane at q, turned by θ2 about the slew axis
+    /// (vertical, through O2).
+    fn slewed(pose: &Pose, q: &[f64; 6], c: V2) -> [f64; 3] {
+        let axis = pose.joint[1][0];
         let rho = c[0] - axis;
         [axis + rho * q[2].cos(), rho * q[2].sin(), c[1]]
     }
@@ -233,6 +248,17 @@ impl<'a> Machine<'a> {
                 t += 0.5 * member.j_z_kg_m2.unwrap_or(0.0) * v[2] * v[2];
             }
         }
+        let lumped = self.lumped(&self.pose(&[0.0; 6]));
+        for (k, (mass, _)) in lumped.iter().enumerate() {
+            let velocity: [f64; 3] = std::array::from_fn(|d| {
+                rate(|s| {
+                    let q = at(s);
+                    let pose = self.pose(&q);
+                    Self::slewed(&pose, &q, self.lumped(&pose)[k].1)[d]
+                })
+            });
+            t += 0.5 * mass * velocity.iter().map(|x| x * x).sum::<f64>();
+        }
         t
     }
 
@@ -241,6 +267,7 @@ impl<'a> Machine<'a> {
         let pose = self.pose(q);
         (0..5)
             .map(|i| G * self.model.members[i].mass_kg * self.centre(&pose, i)[1])
+            .chain(self.lumped(&pose).iter().map(|(m, p)| G * m * p[1]))
             .sum()
     }
 
@@ -329,9 +356,17 @@ impl<'a> Machine<'a> {
     pub fn static_reactions(&self) -> (f64, f64) {
         let pose = self.pose(&[0.0; 6]);
         let (_, _, a) = self.ground();
-        let w: f64 = self.model.members.iter().map(|m| G * m.mass_kg).sum();
+        let lumped = self.lumped(&pose);
+        let w: f64 = self
+            .model
+            .members
+            .iter()
+            .map(|m| G * m.mass_kg)
+            .sum::<f64>()
+            + lumped.iter().map(|(m, _)| G * m).sum::<f64>();
         let moment: f64 = (0..5)
             .map(|i| G * self.model.members[i].mass_kg * self.centre(&pose, i)[0])
+            .chain(lumped.iter().map(|(m, p)| G * m * p[0]))
             .sum();
         (w / 2.0 + moment / (2.0 * a), w / 2.0 - moment / (2.0 * a))
     }
