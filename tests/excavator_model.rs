@@ -763,3 +763,17 @@ fn the_pose_is_checked_against_both_stroke_ends_and_the_chamber_volumes() {
         "{v:?}"
     );
 }
+
+/// A bucket of next to no mass and inertia leaves M with a condition number past 1e12 (fewer
+/// than four significant digits for the integrator's Newton solves): refused at the model,
+/// naming the condition number, though every input is within its own bounds.
+#[test]
+fn an_ill_conditioned_mass_matrix_is_refused_with_its_condition_number() {
+    let mut m = default_model(80.0);
+    m.members[4].mass_kg = 1e-9;
+    m.members[4].j_y_kg_m2 = 1e-12;
+    m.members[4].j_z_kg_m2 = Some(1e-12);
+    let v = violations(&m);
+    println!("{v:?}");
+    assert!(has(&v, "/model", "its condition number"), "{v:?}");
+}
