@@ -357,3 +357,51 @@ fn cylinder_masses_count_at_both_ends() {
         );
     }
 }
+
+/// The four-bar's joint J closes on the side the model names (docs/model.md §2): with the
+/// other side (the default machine's is left) the bucket linkage is another mechanism, and
+/// the assembly must still be the reference's for it. On the right the bucket cylinder is
+/// 2.537 m long at the pose, past the default's 2.5 m stroke: the test lengthens it.
+#[test]
+fn the_four_bar_closes_on_the_side_it_is_given() {
+    use excavator_dyn::model::excavator::{Attachment, LinkSide};
+    let mut model = default_model(80.0);
+    let Attachment::FourBar(fb) = &mut model.cylinders.bucket.attachment else {
+        panic!("the default bucket cylinder drives a four-bar");
+    };
+    fb.j_side = match fb.j_side {
+        LinkSide::Left => LinkSide::Right,
+        LinkSide::Right => LinkSide::Left,
+    };
+    model.cylinders.bucket.c_max_m = 2.6;
+    match assemble(&model, "/model") {
+        Ok((sys, asm)) => {
+            let r = reference(&model, &asm);
+            assert_entrywise("M", &sys.m, &r.mass_matrix());
+            assert_entrywise("K", &sys.k, &r.stiffness_matrix());
+            assert_entrywise("F", &sys.f, &r.damping_matrix());
+        }
+        Err(v) => panic!("{v:?}"),
+    }
+}
+
+/// A cylinder given by its moment arm instead of pins (c = c0 + r θ, its mass at the joint it
+/// drives): the stick cylinder so described, with a mass, against the reference.
+#[test]
+fn a_moment_arm_cylinder_is_assembled_by_its_arm() {
+    use excavator_dyn::model::excavator::Attachment;
+    let base = default_model(80.0);
+    let (_, asm) = build(&base);
+    let r0 = reference(&base, &asm);
+    let mut model = base.clone();
+    model.cylinders.stick.attachment = Attachment::MomentArm {
+        moment_arm_m: -0.9 * r0.transmission(1),
+        length_m: r0.length(1, &[0.0; 6]),
+    };
+    model.cylinders.stick.mass_kg = 190.0;
+    let (sys, asm) = build(&model);
+    let r = reference(&model, &asm);
+    assert_entrywise("M", &sys.m, &r.mass_matrix());
+    assert_entrywise("K", &sys.k, &r.stiffness_matrix());
+    assert_entrywise("F", &sys.f, &r.damping_matrix());
+}

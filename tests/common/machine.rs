@@ -115,12 +115,20 @@ impl<'a> Machine<'a> {
                 let j = add(g, [gj * dir.cos(), gj * dir.sin()]);
                 (Self::at(pose, &fb.base), j)
             }
-            Attachment::MomentArm { .. } => panic!("the reference covers pins and four-bars"),
+            // No pins: the cylinder's mass sits at the joint it drives.
+            Attachment::MomentArm { .. } => (pose.joint[i + 2], pose.joint[i + 2]),
         }
     }
 
-    /// Pin-to-pin length of cylinder i at q.
+    /// Pin-to-pin length of cylinder i at q; a moment-arm cylinder's is c0 + r θ.
     pub fn length(&self, i: usize, q: &[f64; 6]) -> f64 {
+        if let Attachment::MomentArm {
+            moment_arm_m,
+            length_m,
+        } = &self.cylinder(i).attachment
+        {
+            return length_m + moment_arm_m * q[i + 3];
+        }
         let (base, rod) = self.ends(&self.pose(q), i);
         norm(sub(rod, base))
     }
