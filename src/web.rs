@@ -134,6 +134,16 @@ static ASSETS: &[Asset] = &[
         Caching::Revalidate
     ),
     asset!(
+        "decimation.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
+        "decimation-worker.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
         "plots.js",
         "text/javascript; charset=utf-8",
         Caching::Revalidate

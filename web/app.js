@@ -11,7 +11,7 @@ import { state, shownRuns } from "./state.js";
 import { Run, nextRunNumber } from "./run.js";
 import { buildForm, fillForm, syncFromEditor, setRequest, remembered, forget } from "./form.js";
 import { clearProblems, showProblem, problemOf, cancelValidate, whereErrorsAre } from "./problems.js";
-import { TimePlot, RUN_COLOURS, LIFT_OFF_COLOUR, STATIC_COLOUR, MAX_POINTS, setZoom } from "./plots.js";
+import { TimePlot, RUN_COLOURS, LIFT_OFF_COLOUR, STATIC_COLOUR, MAX_POINTS, setZoom, plotSamples, retainRuns, workerStats } from "./plots.js";
 import { drawTables } from "./tables.js";
 import { MachineView } from "./machine.js";
 import { History } from "./history.js";
@@ -77,6 +77,7 @@ async function streamRun(run, signal, onAccepted) {
     samples(batch) {
       const t0 = performance.now();
       run.samples(batch);
+      plotSamples(run.id, batch); // the decimation worker's copy (the buffers move there)
       const ms = performance.now() - t0;
       hook.timings.batchMsMax = Math.max(hook.timings.batchMsMax ?? 0, ms);
       hook.timings.batches = (hook.timings.batches ?? 0) + 1;
@@ -183,6 +184,7 @@ async function drawNow() {
     });
     render([slot], true);
   }
+  await Promise.all(Object.values(plots).map((p) => p.settled())); // the worker's last answers drawn
 }
 
 /** On a phone the results are below the form: bring them into view when a run starts. */
@@ -360,6 +362,9 @@ function fillPlotChoices() {
   }
 }
 
+/** A plotted line's samples: read on the main thread only if drawn as they are (small runs). */
+const series = (run, key) => ({ values: () => run.series(key), column: run.column(key) });
+
 /** Redraw one plot: `slot` a coordinate plot's index or "far" (the reactions). */
 function drawPlot(slot, runs, xMax, colours) {
   if (slot === "far") {
@@ -371,8 +376,8 @@ function drawPlot(slot, runs, xMax, colours) {
         const lines = [];
         for (const tr of tracks) {
           const dash = tr === "near" ? [10, 3, 2, 3] : undefined;
-          lines.push({ name: `${tr} track linear`, values: r.series(`reaction:${tr}`), colour: colours[k].exact, dash });
-          if (r.hasNonlinear) lines.push({ name: `${tr} track nonlinear`, values: r.series(`reaction:nl-${tr}`), colour: colours[k].nonlinear, width: 2, dash });
+          lines.push({ name: `${tr} track linear`, ...series(r, `reaction:${tr}`), colour: colours[k].exact, dash });
+          if (r.hasNonlinear) lines.push({ name: `${tr} track nonlinear`, ...series(r, `reaction:nl-${tr}`), colour: colours[k].nonlinear, width: 2, dash });
           const st = tr === "far" ? r.farStatic() : r.nearStatic();
           if (st !== null) lines.push({ name: `${tr} static`, constant: st / 1000, dash: [2, 3], width: 1.5, colour: STATIC_COLOUR });
         }
@@ -399,9 +404,9 @@ function drawPlot(slot, runs, xMax, colours) {
       interval: r.interval,
       expected: r.expected,
       lines: [
-        { name: `${name} exact`, values: r.series(`exact:${name}`), colour: colours[k].exact },
-        ...(r.hasDirect ? [{ name: `${name} direct`, values: r.series(`direct:${name}`), dash: [6, 4], colour: colours[k].direct }] : []),
-        ...(r.hasNonlinear && name !== "theta2" ? [{ name: `${name} nonlinear`, values: r.series(`nonlinear:${name}`), colour: colours[k].nonlinear, width: 2 }] : []),
+        { name: `${name} exact`, ...series(r, `exact:${name}`), colour: colours[k].exact },
+        ...(r.hasDirect ? [{ name: `${name} direct`, ...series(r, `direct:${name}`), dash: [6, 4], colour: colours[k].direct }] : []),
+        ...(r.hasNonlinear && name !== "theta2" ? [{ name: `${name} nonlinear`, ...series(r, `nonlinear:${name}`), colour: colours[k].nonlinear, width: 2 }] : []),
       ],
     })),
     xMax,
@@ -423,6 +428,7 @@ function render(slots, large = false) {
   const t0 = performance.now();
   lastDraw = t0;
   const runs = shownRuns();
+  retainRuns(runs.map((r) => r.id));
   const xMax = Math.max(0, ...runs.map((r) => r.tEnd || r.t[r.t.length - 1] || 0)) || getAt(state.request ?? {}, "/sampling/t_end_s") || 10;
   const colours = runs.map((r, k) => RUN_COLOURS[k % RUN_COLOURS.length]);
   fillPlotChoices();
@@ -611,7 +617,9 @@ async function start() {
             strokes: p.strokes,
             drawn: p.drawn,
             width: p.size().width,
-            decimated: Boolean(p.decimated),
+            decimated: p.decimated,
+            answer: p.answer, // the worker's decimation drawn: {seq, buckets, x0, x1, samples, read}
+            asked: p.seq,
             range: p.drawnRange(),
             title: p.title,
             xTicks: p.xTicks(),
@@ -620,6 +628,7 @@ async function start() {
         ]),
       ),
   });
+  hook.decimation = workerStats;
   hook.exports = { csv: () => csvText(shownRuns()), ndjson: () => ndjsonText(shownRuns()) };
 
   // A shared link wins over the edits kept from the last visit, which win over the example.

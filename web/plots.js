@@ -4,13 +4,16 @@
 // in the run's colours. The chart is rebuilt only when the set of lines changes; new
 // samples go through setData, which the page calls at most once per animation frame (and
 // while a large run streams, for one plot per frame in turn). Beyond MAX_POINTS samples a
-// plot draws its pixel decimation (two points per pixel column), kept up to date with the
-// new samples only.
+// plot draws its pixel decimation (two points per pixel column), which a worker computes
+// (decimation-worker.js) and keeps up to date with the new samples only: the main thread
+// draws the buckets it answers with and never reads the samples of a large run.
 //
 // Every plot of the page shares one time axis: drag across any plot to zoom all of them,
 // double-click (or "Reset zoom") to see the whole run again; the cursor is shared too.
 
 /* global uPlot */
+
+import { transferables, drawable } from "./decimation.js";
 
 const SAME_GRID_TOL = 1e-9;
 const SYNC_KEY = "excavator-dyn-time";
@@ -36,114 +39,6 @@ export const STATIC_COLOUR = "#6b7885";
  */
 export const MAX_POINTS = 6000;
 
-/**
- * Pixel decimation of lines over [x0, x1] in `buckets` buckets of equal time. Bucket b is
- * drawn at two times, b + ¼ and b + ¾ of a bucket, every line taking its bucket's extremes
- * there (null where it has no sample in the bucket). Brought up to date incrementally: a
- * column reads only the samples added since its last call, and writes only the buckets
- * they fall in; the arrays handed out are the same arrays each time (no allocation per
- * redraw). Runs on other time grids fall in the same buckets, so they share the x column.
- */
-export class Decimation {
-  constructor(buckets, x0, x1) {
-    this.buckets = Math.max(1, Math.floor(buckets));
-    this.x0 = x0;
-    this.x1 = x1;
-    const w = (x1 - x0) / this.buckets;
-    this.x = new Array(2 * this.buckets);
-    for (let b = 0; b < this.buckets; b++) {
-      this.x[2 * b] = x0 + (b + 0.25) * w;
-      this.x[2 * b + 1] = x0 + (b + 0.75) * w;
-    }
-    this.lines = new Map();
-    this.used = new Set();
-    this.read = 0; // samples read by the last update (all columns)
-  }
-
-  /** Whether this decimation is the one for `buckets` over [x0, x1]. */
-  fits(buckets, x0, x1) {
-    return this.buckets === Math.max(1, Math.floor(buckets)) && this.x0 === x0 && this.x1 === x1;
-  }
-
-  /**
-   * The drawn column of one line: `t` its times, `values` its values (null or NaN where
-   * none), both growing; `key` names the line between calls.
-   */
-  column(key, t, values) {
-    this.used.add(key);
-    const B = this.buckets;
-    let s = this.lines.get(key);
-    const n = Math.min(t.length, values.length);
-    if (!s || s.t !== t || s.values !== values || s.done > n) {
-      s = {
-        t,
-        values,
-        done: 0,
-        lo: new Float64Array(B).fill(Infinity),
-        hi: new Float64Array(B).fill(-Infinity),
-        loAt: new Float64Array(B),
-        hiAt: new Float64Array(B),
-        out: new Array(2 * B).fill(null),
-      };
-      this.lines.set(key, s);
-    }
-    const { lo, hi, loAt, hiAt, out } = s;
-    const x0 = this.x0;
-    const x1 = this.x1;
-    const scale = B / (x1 - x0);
-    let first = B;
-    let last = -1;
-    for (let k = s.done; k < n; k++) {
-      const y = values[k];
-      if (y === null || y === undefined || y !== y) continue;
-      const tk = t[k];
-      if (tk < x0 || tk > x1) continue;
-      let b = Math.floor((tk - x0) * scale);
-      if (b >= B) b = B - 1;
-      if (y < lo[b]) {
-        lo[b] = y;
-        loAt[b] = k;
-      }
-      if (y > hi[b]) {
-        hi[b] = y;
-        hiAt[b] = k;
-      }
-      if (b < first) first = b;
-      if (b > last) last = b;
-    }
-    this.read += n - s.done;
-    s.done = n;
-    for (let b = first; b <= last; b++) {
-      if (lo[b] > hi[b]) continue; // no sample in this bucket
-      const lowFirst = loAt[b] <= hiAt[b];
-      out[2 * b] = lowFirst ? lo[b] : hi[b];
-      out[2 * b + 1] = lowFirst ? hi[b] : lo[b];
-    }
-    return out;
-  }
-
-  /** A horizontal line at `value`, as a column. */
-  constant(key, value) {
-    this.used.add(key);
-    let s = this.lines.get(key);
-    if (!s || s.value !== value) {
-      s = { value, out: new Array(2 * this.buckets).fill(value) };
-      this.lines.set(key, s);
-    }
-    return s.out;
-  }
-
-  /** Start an update: the lines not asked for until `end` are dropped then. */
-  begin() {
-    this.used.clear();
-    this.read = 0;
-  }
-
-  end() {
-    for (const key of this.lines.keys()) if (!this.used.has(key)) this.lines.delete(key);
-  }
-}
-
 function heightFor(width) {
   return Math.round(Math.max(190, Math.min(320, width * 0.48)));
 }
@@ -152,13 +47,58 @@ function heightFor(width) {
 const group = { zoom: null, plots: new Set(), listeners: new Set() };
 
 export function setZoom(range) {
-  group.zoom = range && range[1] > range[0] ? [range[0], range[1]] : null;
+  const zoom = range && range[1] > range[0] ? [range[0], range[1]] : null;
+  // A drag ends in every plot of the shared cursor, each asking for the same zoom: once is enough.
+  if (String(zoom) === String(group.zoom)) return;
+  group.zoom = zoom;
   for (const p of group.plots) p.applyZoom();
   for (const f of group.listeners) f(group.zoom);
 }
 
 export const zoom = () => group.zoom;
 export const onZoom = (f) => group.listeners.add(f);
+
+// ------------------------------------------------------------------ the decimation worker
+
+// One worker for the page (decimation-worker.js, protocol in decimation.js), started with
+// the first batch of samples: it keeps a copy of every run shown and decimates for every
+// plot. A plot has at most one request in flight; what changes meanwhile is asked for
+// once the answer is in.
+let worker = null;
+const byId = new Map(); // plot id -> TimePlot
+/** What went to and came from the worker (for the page's hook). */
+export const workerStats = { samples: 0, requests: 0, answers: 0, retained: [] };
+
+function decimator() {
+  if (worker) return worker;
+  worker = new Worker("/assets/decimation-worker.js", { type: "module" });
+  worker.onmessage = (e) => {
+    workerStats.answers++;
+    byId.get(e.data.plot)?.receive(e.data);
+  };
+  worker.onerror = (e) => {
+    console.error(`the decimation worker failed: ${e.message}`);
+    for (const p of byId.values()) p.receive(null);
+  };
+  return worker;
+}
+
+/**
+ * Hand the worker a batch of a run's samples (worker.js's columns), once the page has
+ * copied them into its Run: the buffers are transferred, not copied again.
+ */
+export function plotSamples(runId, batch) {
+  const m = { type: "samples", run: runId, n: batch.n, width: batch.width, t: batch.t, exact: batch.exact, direct: batch.direct, far: batch.far, near: batch.near, nl: batch.nl };
+  decimator().postMessage(m, transferables(m));
+  workerStats.samples += batch.n;
+}
+
+/** The runs shown: the worker forgets the others. */
+export function retainRuns(ids) {
+  if (!worker || ids.join() === workerStats.retained.join()) return;
+  workerStats.retained = ids.slice();
+  worker.postMessage({ type: "retain", runs: ids });
+}
 
 export class TimePlot {
   /**
@@ -177,8 +117,17 @@ export class TimePlot {
     this.xMax = 1;
     this.strokes = [];
     this.drawn = 0; // points handed to uPlot per line at the last redraw
-    this.read = 0; // samples read to make them
-    this.decimated = null; // the Decimation while the runs shown are large
+    this.decimated = false; // whether the runs shown are large (the worker decimates them)
+    this.id = byId.size + 1;
+    byId.set(this.id, this);
+    // The worker's decimation: the request in flight (its seq), whether another is due,
+    // and what the last answer drawn covered.
+    this.asked = 0;
+    this.due = false;
+    this.seq = 0;
+    this.epoch = 0; // bumped when the runs shown stop being decimated: older answers are dropped
+    this.answer = null; // {seq, buckets, x0, x1, samples, read} of the answer drawn
+    this.waiters = [];
     this.runs = null;
     this.lines = null;
     this.width = 0; // the element's width as the ResizeObserver last saw it (no layout read per frame)
@@ -200,7 +149,7 @@ export class TimePlot {
     const s = this.size();
     if (s.width !== this.chart.width || s.height !== this.chart.height) {
       this.chart.setSize(s);
-      this.redecimate();
+      if (this.decimated) this.ask(); // one bucket per pixel column of the new width
     }
   }
 
@@ -211,16 +160,18 @@ export class TimePlot {
 
   applyZoom() {
     if (!this.chart) return;
-    if (this.redecimate()) return; // the decimation follows the range shown
     const [min, max] = this.xRange();
     this.chart.setScale("x", { min, max });
+    if (this.decimated) this.ask(); // the decimation follows the range shown
   }
 
   /**
-   * Draw runs. `runs`: [{id, label, colour, t: number[], interval, lines: [{name, values,
-   * dash, width, colour, constant}]}]; a line with `constant` is a horizontal line (values
-   * unused). `xMax`: the end of the x axis (the longest run's t_end), so plots fill left
-   * to right, and an empty plot still has a time axis.
+   * Draw runs. `runs`: [{id, label, colour, t: number[], interval, expected, lines: [{name,
+   * values, column, dash, width, colour, constant}]}]: `values()` gives a line's samples
+   * (drawn as they are up to MAX_POINTS), `column` where the decimation worker has them
+   * (Run.column); a line with `constant` is a horizontal line. `xMax`: the end of the x
+   * axis (the longest run's t_end), so plots fill left to right, and an empty plot still
+   * has a time axis.
    */
   show(runs, xMax) {
     this.xMax = xMax > 0 ? xMax : 1;
@@ -232,12 +183,25 @@ export class TimePlot {
       this.xMax,
       lines.map(({ run, line }) => [run.id, run.label, line.colour, line.name, line.dash ?? null]),
     ]);
-    const data = this.data(runs, lines);
-    if (signature !== this.signature || !this.chart) {
-      this.signature = signature;
-      this.build(lines, data);
+    this.runs = runs;
+    this.lines = lines;
+    const total = Math.max(0, ...runs.map((r) => Math.max(r.t.length, r.expected ?? 0)));
+    const rebuild = signature !== this.signature || !this.chart;
+    this.signature = signature;
+    if (total <= MAX_POINTS) {
+      if (this.decimated) this.epoch++;
+      this.decimated = false;
+      this.answer = null;
+      const data = this.fullData(runs, lines);
+      if (rebuild) this.build(lines, data);
+      else this.chart.setData(data, true);
     } else {
-      this.chart.setData(data, true);
+      // Large: the worker decimates, the answer is drawn when it comes (receive).
+      this.decimated = true;
+      if (rebuild) {
+        this.answer = null;
+        this.build(lines, this.placeholder(lines)); // which asks (applyZoom)
+      } else this.ask();
     }
     this.points = runs.length ? runs[runs.length - 1].t.length : 0;
     this.seriesCount = lines.filter(({ line }) => line.constant === undefined).length;
@@ -249,48 +213,66 @@ export class TimePlot {
     this.el.dataset.runs = String(this.runCount);
   }
 
-  /** The columns to draw: every sample up to MAX_POINTS, the pixel decimation beyond. */
-  data(runs, lines) {
-    this.runs = runs;
-    this.lines = lines;
-    const total = Math.max(0, ...runs.map((r) => Math.max(r.t.length, r.expected ?? 0)));
-    if (total <= MAX_POINTS) {
-      this.decimated = null;
-      const d = this.fullData(runs, lines);
-      const n = d[0].length;
-      this.drawn = n;
-      this.read = n * Math.max(1, lines.length);
-      // Constant lines (static value, lift-off) are filled at the length drawn.
-      return d.map((c) => (c && c.constant !== undefined ? new Array(n).fill(c.constant) : c));
-    }
-    const [x0, x1] = this.xRange();
-    const buckets = this.size().width;
-    if (!this.decimated?.fits(buckets, x0, x1)) this.decimated = new Decimation(buckets, x0, x1);
-    const dec = this.decimated;
-    dec.begin();
-    const data = [
-      dec.x,
-      ...lines.map(({ run, line }, j) =>
-        line.constant !== undefined
-          ? dec.constant(`${run.id}:${j}:${line.name}`, line.constant)
-          : dec.column(`${run.id}:${j}:${line.name}`, run.t, line.values),
-      ),
-    ];
-    dec.end();
-    this.drawn = dec.x.length;
-    this.read = dec.read;
-    return data;
-  }
-
-  /** Draw the runs last shown again (a zoom or a new width changes a decimation). */
-  redecimate() {
-    if (!this.chart || !this.decimated || !this.runs) return false;
-    this.chart.setData(this.data(this.runs, this.lines), true);
-    return true;
-  }
-
-  /** [x, ...one column per line]; a constant line is {constant} until `data` fills it. */
+  /** Every sample, constant lines filled at the length drawn. */
   fullData(runs, lines) {
+    const d = this.joined(runs, lines);
+    const n = d[0].length;
+    this.drawn = n;
+    return d.map((c) => (c && c.constant !== undefined ? new Array(n).fill(c.constant) : c));
+  }
+
+  /** The chart's columns before the worker's first answer: the buckets' times, no values. */
+  placeholder(lines) {
+    const buckets = Math.max(1, Math.floor(this.size().width));
+    const [x0, x1] = this.xRange();
+    const x = Array.from({ length: 2 * buckets }, (_, i) => x0 + ((Math.floor(i / 2) + (i % 2 ? 0.75 : 0.25)) * (x1 - x0)) / buckets);
+    this.drawn = 0;
+    return [x, ...lines.map(({ line }) => new Array(x.length).fill(line.constant ?? null))];
+  }
+
+  /** Ask the worker for the decimation of what is shown now (or once the answer in flight is in). */
+  ask() {
+    if (this.asked) {
+      this.due = true;
+      return;
+    }
+    this.due = false;
+    const [x0, x1] = this.xRange();
+    const lines = [];
+    this.lines.forEach(({ run, line }) => {
+      if (line.constant === undefined) lines.push({ run: run.id, ...(line.column ?? { column: "none" }) });
+    });
+    this.asked = ++this.seq;
+    this.askedFor = { signature: this.signature, epoch: this.epoch };
+    workerStats.requests++;
+    decimator().postMessage({ type: "decimate", plot: this.id, seq: this.seq, buckets: this.size().width, x0, x1, lines });
+  }
+
+  /** The worker's answer (null: the worker failed): draw it if it is still what is shown. */
+  receive(m) {
+    const asked = this.askedFor;
+    this.asked = 0;
+    if (m && this.chart && this.decimated && asked.epoch === this.epoch && asked.signature === this.signature) {
+      const x = drawable(m.x);
+      let j = 0;
+      const data = [x, ...this.lines.map(({ line }) => (line.constant !== undefined ? new Array(x.length).fill(line.constant) : drawable(m.columns[j++])))];
+      this.chart.setData(data, true);
+      this.drawn = x.length;
+      this.el.dataset.drawn = String(this.drawn);
+      this.answer = { seq: m.seq, buckets: m.buckets, x0: m.x0, x1: m.x1, samples: Math.max(0, ...m.samples), read: m.read };
+    }
+    if (m && this.due) return this.ask();
+    this.due = false;
+    for (const f of this.waiters.splice(0)) f();
+  }
+
+  /** Resolves once the plot draws what it was last asked to (the worker has answered). */
+  settled() {
+    return this.asked ? new Promise((resolve) => this.waiters.push(resolve)) : Promise.resolve();
+  }
+
+  /** [x, ...one column per line]; a constant line is {constant} until `fullData` fills it. */
+  joined(runs, lines) {
     if (!runs.length) return [[0, this.xMax]]; // an empty plot still has its time axis
     const sameGrid =
       runs.length <= 1 ||
@@ -302,10 +284,10 @@ export class TimePlot {
     if (sameGrid) {
       const x = runs.reduce((a, r) => (r.t.length > a.length ? r.t : a), []);
       const pad = (v) => (v.length >= x.length ? v : v.concat(new Array(x.length - v.length).fill(null)));
-      return [x, ...lines.map(({ line }) => (line.constant !== undefined ? { constant: line.constant } : pad(line.values)))];
+      return [x, ...lines.map(({ line }) => (line.constant !== undefined ? { constant: line.constant } : pad(line.values())))];
     }
     // Different grids (a reference run with another interval): align on the union of times.
-    const tables = runs.map((r) => [r.t, ...r.lines.map((l) => (l.constant !== undefined ? r.t.map(() => l.constant) : l.values))]);
+    const tables = runs.map((r) => [r.t, ...r.lines.map((l) => (l.constant !== undefined ? r.t.map(() => l.constant) : l.values()))]);
     return uPlot.join(tables);
   }
 

@@ -4,6 +4,7 @@
 import { displayUnit } from "./lib.js";
 
 let runCounter = 0;
+const KILO = 1e-3; // N -> kN, the reactions as plotted
 
 /**
  * Rows of a fixed width in one growing Float64Array (no object per sample): a run of
@@ -219,7 +220,7 @@ export class Run {
     const [kind, name] = key.split(":");
     if (kind === "reaction") {
       const src = { far: this.far, near: this.near, "nl-far": this.nlFar, "nl-near": this.nlNear }[name] ?? [];
-      for (let k = values.length; k < this.t.length; k++) values.push(src[k] == null ? null : src[k] / 1000);
+      for (let k = values.length; k < this.t.length; k++) values.push(src[k] == null ? null : src[k] * KILO);
     } else {
       const i = this.coordinates.indexOf(name);
       const { scale } = this.unitOf(name);
@@ -228,6 +229,18 @@ export class Run {
       for (let k = values.length; k < end; k++) values.push(i >= 0 && rows.has(k) ? rows.get(k, i) * scale : null);
     }
     return values;
+  }
+
+  /**
+   * Where the decimation worker (decimation.js `Columns`) has the series `key`, scaled to
+   * the same display units as `series(key)`; null for a coordinate the run does not have.
+   */
+  column(key) {
+    const [kind, name] = key.split(":");
+    if (kind === "reaction") return { column: { far: "far", near: "near", "nl-far": "nl-far", "nl-near": "nl-near" }[name] ?? "none", index: 0, scale: KILO };
+    const index = this.coordinates.indexOf(name);
+    if (index < 0) return null;
+    return { column: kind === "nonlinear" ? "nonlinear" : kind, index, scale: this.unitOf(name).scale };
   }
 
   /** The far-track reaction at rest [N], from the static event or the summary. */

@@ -29,7 +29,7 @@ import {
   payloadMass,
   spaced,
 } from "../../web/lib.js";
-import { Decimation } from "../../web/plots.js";
+import { Decimation, Columns, Decimator, transferables, drawable } from "../../web/decimation.js";
 import { chainOf, drawing } from "../../web/kinematics.js";
 import { FIELDS, OIL } from "../../web/fields.js";
 
@@ -306,24 +306,130 @@ test("pixel decimation keeps every bucket's extremes in time order, incrementall
   }
   assert.deepEqual(out, col);
   assert.equal(read, n, "each sample read once");
-  // Buckets not reached yet, and absent values, draw nothing.
+  // Buckets not reached yet, and absent values, draw nothing (NaN).
   const part = new Decimation(100, 0, 20).column("a", t.slice(0, 500), y.slice(0, 500).map((v, k) => (k % 2 ? null : v)));
-  assert.ok(part.slice(6).every((v) => v === null), "nothing past the samples received");
-  assert.ok(part.slice(0, 6).every((v) => typeof v === "number"));
+  assert.ok(part.slice(6).every((v) => Number.isNaN(v)), "nothing past the samples received");
+  assert.ok(part.slice(0, 6).every((v) => Number.isFinite(v)));
   // Outside the range shown (a zoom), samples are left out.
   const zoomed = new Decimation(10, 2, 3).column("a", t, y);
   const inside = y.filter((_, k) => t[k] >= 2 && t[k] <= 3);
   assert.equal(Math.max(...zoomed), Math.max(...inside));
-  // A constant line is a column of its value; lines not asked for are dropped.
+  // Rows of a flat buffer (offset, stride) in display units (scale), absent rows NaN.
+  const flat = new Float64Array(3 * n).fill(NaN);
+  for (let k = 0; k < n; k += 2) flat[3 * k + 1] = y[k];
+  const strided = new Decimation(100, 0, 10).column("b", t, flat, { offset: 1, stride: 3, scale: 2 });
+  const even = new Decimation(100, 0, 10).column("c", t, y.map((v, k) => (k % 2 ? null : 2 * v)));
+  assert.deepEqual(strided, even);
+  // Lines not asked for between begin and end are dropped.
   const d = new Decimation(4, 0, 1);
   d.begin();
-  assert.deepEqual(d.constant("c", 2.5), Array(8).fill(2.5));
   d.column("a", t, y);
+  d.column("b", t, y);
   d.end();
   d.begin();
-  d.constant("c", 2.5);
+  d.column("b", t, y);
   d.end();
-  assert.deepEqual([...d.lines.keys()], ["c"]);
+  assert.deepEqual([...d.lines.keys()], ["b"]);
+});
+
+/** A batch of samples as worker.js posts it: rows k0 … k0+n-1 of a run with `width` coordinates. */
+function batchOf(k0, n, width, { direct = false, nonlinearUntil = -1 } = {}) {
+  const nw = width + 4;
+  const b = { type: "samples", n, width, t: new Float64Array(n), exact: new Float64Array(n * width), direct: direct ? new Float64Array(n * width) : null, far: new Float64Array(n), near: new Float64Array(n), nl: nonlinearUntil >= 0 ? new Float64Array(n * nw).fill(NaN) : null };
+  for (let j = 0; j < n; j++) {
+    const k = k0 + j;
+    b.t[j] = k * 1e-3;
+    for (let i = 0; i < width; i++) {
+      b.exact[j * width + i] = Math.sin(0.01 * k + i) * (i + 1);
+      if (direct) b.direct[j * width + i] = Math.cos(0.01 * k + i);
+    }
+    b.far[j] = 50_000 + 1000 * Math.sin(0.02 * k);
+    b.near[j] = 40_000 - k;
+    if (k < nonlinearUntil) {
+      for (let i = 0; i < width; i++) b.nl[j * nw + i] = -k - i;
+      b.nl[j * nw + width] = k; // x1
+      b.nl[j * nw + width + 1] = 2 * k; // near
+      b.nl[j * nw + width + 2] = 3 * k; // far
+      b.nl[j * nw + width + 3] = 4 * k; // lift
+    }
+  }
+  return b;
+}
+
+test("the decimation worker's protocol: batches kept per run, each plot's buckets brought up to date from the new samples only", () => {
+  const w = 3;
+  const dec = new Decimator();
+  // Run 7: 5000 samples in batches of 1000, direct rows, the nonlinear model until sample 2500.
+  for (let k0 = 0; k0 < 3000; k0 += 1000) assert.equal(dec.handle({ ...batchOf(k0, 1000, w, { direct: true, nonlinearUntil: 2500 }), run: 7 }), null);
+  const lines = [
+    { run: 7, column: "exact", index: 2, scale: 10 },
+    { run: 7, column: "nonlinear", index: 1, scale: 1 },
+    { run: 7, column: "nl-far", index: 0, scale: 1e-3 },
+    { run: 7, column: "far", index: 0, scale: 1e-3 },
+    { run: 7, column: "exact", index: w, scale: 1 }, // no such coordinate
+    { run: 9, column: "exact", index: 0, scale: 1 }, // no such run
+  ];
+  const ask = (seq, x0 = 0, x1 = 5) => dec.handle({ type: "decimate", plot: 1, seq, buckets: 50, x0, x1, lines });
+  const a = ask(1);
+  assert.equal(a.type, "decimated");
+  assert.equal(a.plot, 1);
+  assert.equal(a.seq, 1);
+  assert.equal(a.x.length, 100);
+  assert.equal(a.columns.length, lines.length);
+  assert.deepEqual(a.samples, [3000, 3000, 3000, 3000, 3000, 0], "each line's run had the samples forwarded before the request");
+  assert.equal(a.read, 4 * 3000, "every sample of the four lines that exist read once");
+  // The buckets are those of the run's samples as plain arrays (the page's series), in display units.
+  const all = [0, 1000, 2000].map((k0) => batchOf(k0, 1000, w, { direct: true, nonlinearUntil: 2500 }));
+  const t = all.flatMap((b) => [...b.t]);
+  const exact2 = all.flatMap((b) => Array.from({ length: b.n }, (_, j) => b.exact[j * w + 2] * 10));
+  const nlFar = all.flatMap((b) => Array.from({ length: b.n }, (_, j) => (Number.isNaN(b.nl[j * (w + 4) + w + 2]) ? null : b.nl[j * (w + 4) + w + 2] * 1e-3)));
+  assert.deepEqual(a.columns[0], new Decimation(50, 0, 5).column("e", t, exact2));
+  assert.deepEqual(a.columns[2], new Decimation(50, 0, 5).column("f", t, nlFar));
+  assert.equal(Math.max(...a.columns[2].filter((v) => !Number.isNaN(v))), 3 * 2499 * 1e-3, "the nonlinear far-track reaction, until the model ended");
+  assert.ok(Number.isNaN(a.columns[1][2 * 26]), "no nonlinear sample past t = 2.5 s");
+  assert.equal(a.columns[1][0], -1, "q[1] of the nonlinear rows, falling: the bucket's highest (its first sample) first");
+  assert.ok(a.columns[4].every(Number.isNaN) && a.columns[5].every(Number.isNaN), "an unknown coordinate or run draws nothing");
+  // More samples: the next answer reads those only, and equals a decimation from scratch.
+  dec.handle({ ...batchOf(3000, 2000, w, { direct: true, nonlinearUntil: 2500 }), run: 7 });
+  const b = ask(2);
+  assert.equal(b.read, 4 * 2000, "only the samples added since the last request");
+  assert.deepEqual(b.samples.slice(0, 4), [5000, 5000, 5000, 5000]);
+  const fresh = new Decimator();
+  for (let k0 = 0; k0 < 5000; k0 += 2500) fresh.handle({ ...batchOf(k0, 2500, w, { direct: true, nonlinearUntil: 2500 }), run: 7 });
+  const c = fresh.handle({ type: "decimate", plot: 3, seq: 1, buckets: 50, x0: 0, x1: 5, lines });
+  assert.deepEqual(b.columns, c.columns, "batches of any size give the same buckets");
+  // A zoom (another range) decimates again from every sample.
+  const z = ask(3, 1, 2);
+  assert.equal(z.read, 4 * 5000);
+  assert.equal(z.x0, 1);
+  assert.ok(z.x[0] > 1 && z.x[z.x.length - 1] < 2);
+  // The answer's buffers are transferred; drawable gives uPlot's nulls.
+  assert.deepEqual(transferables(z), [z.x.buffer, ...z.columns.map((col) => col.buffer)]);
+  assert.deepEqual(drawable(new Float64Array([1, NaN, -2])), [1, null, -2]);
+  assert.equal(transferables(batchOf(0, 10, w)).length, 4, "a batch: t, exact, far, near (no direct, no nonlinear rows)");
+  // Runs no longer shown are forgotten.
+  dec.handle({ type: "retain", runs: [9] });
+  const gone = ask(4);
+  assert.deepEqual(gone.samples, [0, 0, 0, 0, 0, 0]);
+  assert.ok(gone.columns.every((col) => col.every(Number.isNaN)));
+});
+
+test("a run's columns grow across batches; a batch without direct or nonlinear rows leaves them NaN", () => {
+  const c = new Columns();
+  c.append(batchOf(0, 700, 2, { direct: true, nonlinearUntil: 100 }));
+  c.append(batchOf(700, 900, 2)); // past its end the service sends no direct and no nonlinear rows
+  assert.equal(c.n, 1600);
+  assert.equal(c.t[1599], 1599e-3);
+  const d = c.source("direct", 1);
+  assert.equal(d.col.data[699 * 2 + 1], Math.cos(6.99 + 1));
+  assert.ok(Number.isNaN(d.col.data[700 * 2 + 1]));
+  const lift = c.source("nl-lift");
+  assert.equal(lift.col.data[99 * 6 + lift.offset], 4 * 99);
+  assert.ok(Number.isNaN(lift.col.data[100 * 6 + lift.offset]));
+  assert.equal(c.source("exact", 2), null);
+  assert.equal(c.source("nonlinear", 2), null);
+  assert.equal(c.source("bogus"), null);
+  assert.equal(new Columns().source("exact", 0), null);
 });
 
 test("a payload sweep: a point mass at the request's point or the bucket's mass centre; none at 0 kg", () => {
