@@ -832,6 +832,19 @@ test("large runs are parsed off the main thread and decimated for drawing; Cance
     assert.equal(p.decimated, true, `${name} decimated`);
     assert.ok(p.drawn <= 2 * p.width, `${name}: ${p.drawn} points drawn per line for a plot ${p.width} px wide`);
   }
+  // The decimation happens in the worker: the page handed it every sample, every request was
+  // answered, and each plot draws the answer to its last request, which covered every
+  // sample, one bucket per pixel column at most, two points a bucket.
+  assert.equal(h.decimation.samples, 120_001, "samples forwarded to the decimation worker");
+  assert.ok(h.decimation.requests >= 5, `decimation requests: ${h.decimation.requests}`);
+  assert.equal(h.decimation.answers, h.decimation.requests, "every decimation request answered");
+  for (const name of ["p1", "p2", "p3", "p4", "far"]) {
+    const p = h.plots[name];
+    assert.equal(p.answer?.seq, p.asked, `${name} draws the answer to its last request`);
+    assert.equal(p.answer.samples, 120_001, `${name}: the worker's decimation drawn covers every sample`);
+    assert.ok(p.answer.buckets <= p.width, `${name}: ${p.answer.buckets} buckets for ${p.width} px`);
+    assert.equal(p.drawn, 2 * p.answer.buckets, `${name}: two points a bucket`);
+  }
   // The decimated line keeps the extremes: the plotted θ3 peak is the summary's.
   const summary = (await apiEvents("/v1/runs", h.runs[0].request)).find((e) => e.event === "summary");
   const peakDeg = (summary.coordinates.theta3.peak * 180) / Math.PI;
@@ -849,6 +862,27 @@ test("large runs are parsed off the main thread and decimated for drawing; Cance
       `longest batch ${t.batchMsMax.toFixed(1)} ms; ${h.plots.p1.drawn} points drawn per line (plots ${h.plots.p1.width} px wide); load average ${loadavg().map((x) => x.toFixed(2)).join(" ")}`,
   );
   await shot("large-run.png");
+
+  // A zoom decimates the range shown again, in the worker, from every sample; double-click
+  // goes back to the whole run.
+  const box = await page.locator("#plot-3 .u-over").boundingBox();
+  await page.mouse.move(box.x + box.width * 0.2, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width * 0.4, box.y + box.height / 2, { steps: 4 });
+  await page.mouse.up();
+  const zoomed = await page.waitForFunction(() => {
+    const ps = Object.values(window.__excavator.plots);
+    return ps.every((p) => p.answer && p.answer.seq === p.asked && p.answer.x0 > 0) && ps;
+  });
+  for (const [name, p] of Object.entries(await zoomed.jsonValue())) {
+    assert.ok(Math.abs(p.answer.x0 - p.x[0]) < 1e-9 && Math.abs(p.answer.x1 - p.x[1]) < 1e-9, `${name}: decimated over the zoom ${p.x}: ${JSON.stringify(p.answer)}`);
+    assert.equal(p.answer.read, 120_001 * p.series, `${name}: the zoom read every sample of its ${p.series} lines again`);
+    assert.ok(p.drawn <= 2 * p.width, `${name}: ${p.drawn} points drawn per line for a plot ${p.width} px wide`);
+  }
+  await page.dblclick("#plot-1 .u-over");
+  await page.waitForFunction(() => Object.values(window.__excavator.plots).every((p) => p.answer?.seq === p.asked && p.answer.x0 === 0));
+  const [lo2, hi2] = (await hook()).plots.p3.range;
+  assert.deepEqual([lo2, hi2], [lo, hi], "the whole run again after double-click");
 
   // 1.8 M samples: cancel after the first 100 000.
   await setField("t-end", "900");
