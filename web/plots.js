@@ -67,7 +67,7 @@ export const onZoom = (f) => group.listeners.add(f);
 let worker = null;
 const byId = new Map(); // plot id -> TimePlot
 /** What went to and came from the worker (for the page's hook). */
-export const workerStats = { samples: 0, requests: 0, answers: 0, retained: [] };
+export const workerStats = { samples: 0, requests: 0, answers: 0, drawMsMax: 0, retained: [] };
 
 function decimator() {
   if (worker) return worker;
@@ -256,7 +256,10 @@ export class TimePlot {
       const x = drawable(m.x);
       let j = 0;
       const data = [x, ...this.lines.map(({ line }) => (line.constant !== undefined ? new Array(x.length).fill(line.constant) : drawable(m.columns[j++])))];
+      const t0 = performance.now();
       this.chart.setData(data, true);
+      // uPlot draws in a microtask: this one runs after it (for the benchmark).
+      queueMicrotask(() => (workerStats.drawMsMax = Math.max(workerStats.drawMsMax, performance.now() - t0)));
       this.drawn = x.length;
       this.el.dataset.drawn = String(this.drawn);
       this.answer = { seq: m.seq, buckets: m.buckets, x0: m.x0, x1: m.x1, samples: Math.max(0, ...m.samples), read: m.read };

@@ -110,6 +110,7 @@ try {
         last = now;
       }, 10);
       window.__excavator.timings = {};
+      window.__excavator.decimation && (window.__excavator.decimation.drawMsMax = 0);
       window.__t0 = performance.now();
     });
     let cdp = null;
@@ -131,6 +132,7 @@ try {
         long: window.__long,
         gap: Math.max(0, ...window.__gaps),
         t: window.__excavator.timings,
+        answerMs: window.__excavator.decimation?.drawMsMax,
         drawn: window.__excavator.plots.p1.drawn,
         width: window.__excavator.plots.p1.width,
         n: window.__excavator.samplesReceived,
@@ -153,7 +155,9 @@ try {
     console.log(
       `run ${run + 1}: ${r.n} samples in ${(r.ms / 1000).toFixed(2)} s: ${r.long.length} long tasks, longest ${max.toFixed(0)} ms, ` +
         `${sum.toFixed(0)} ms in all; timer probe's longest gap ${r.gap.toFixed(0)} ms; longest draw ${(r.t.drawMsMax ?? 0).toFixed(1)} ms ` +
-        `over ${r.t.draws ?? 0} draws (longest while streaming ${(r.t.largeDrawMsMax ?? 0).toFixed(1)} ms, the last ${(r.t.drawMs ?? 0).toFixed(1)} ms), longest batch ${(r.t.batchMsMax ?? 0).toFixed(1)} ms; ${r.drawn} points drawn per line slot ` +
+        `over ${r.t.draws ?? 0} draws (longest while streaming ${(r.t.largeDrawMsMax ?? 0).toFixed(1)} ms, the last ${(r.t.drawMs ?? 0).toFixed(1)} ms), longest batch ${(r.t.batchMsMax ?? 0).toFixed(1)} ms; ` +
+        (r.answerMs != null ? `longest draw of a decimation worker's answer ${r.answerMs.toFixed(1)} ms; ` : "") +
+        `${r.drawn} points drawn per line slot ` +
         `(plot ${r.width ?? "?"} px); longest redraw of each [ms] ${JSON.stringify(r.t.slotMsMax ?? {}, (k, v) => (typeof v === "number" ? Number(v.toFixed(1)) : v))}; load average before ${before}, after ${load()}`,
     );
   }
