@@ -123,6 +123,7 @@ export class TimePlot {
     // The worker's decimation: the request in flight (its seq), whether another is due,
     // and what the last answer drawn covered.
     this.asked = 0;
+    this.askedFor = null; // {signature, epoch} of the request in flight
     this.due = false;
     this.seq = 0;
     this.epoch = 0; // bumped when the runs shown stop being decimated: older answers are dropped

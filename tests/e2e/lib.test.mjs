@@ -414,6 +414,22 @@ test("the decimation worker's protocol: batches kept per run, each plot's bucket
   assert.ok(gone.columns.every((col) => col.every(Number.isNaN)));
 });
 
+test("runs compared share the buckets: each line is decimated from its own run's samples and times", () => {
+  const dec = new Decimator();
+  dec.handle({ ...batchOf(0, 4000, 2), run: 1 }); // 1 ms apart
+  const other = batchOf(0, 1000, 2); // 4 ms apart, to the same t_end
+  other.t = other.t.map((t) => 4 * t);
+  dec.handle({ ...other, run: 2 });
+  const a = dec.handle({ type: "decimate", plot: 5, seq: 1, buckets: 40, x0: 0, x1: 4, lines: [{ run: 1, column: "exact", index: 1, scale: 1 }, { run: 2, column: "exact", index: 1, scale: 1 }] });
+  assert.deepEqual(a.samples, [4000, 1000]);
+  const b1 = batchOf(0, 4000, 2);
+  const b2 = batchOf(0, 1000, 2);
+  const values = (b) => Array.from({ length: b.n }, (_, j) => b.exact[2 * j + 1]);
+  assert.deepEqual(a.columns[0], new Decimation(40, 0, 4).column("1", [...b1.t], values(b1)));
+  assert.deepEqual(a.columns[1], new Decimation(40, 0, 4).column("2", [...other.t], values(b2)));
+  assert.notDeepEqual(a.columns[0], a.columns[1]);
+});
+
 test("a run's columns grow across batches; a batch without direct or nonlinear rows leaves them NaN", () => {
   const c = new Columns();
   c.append(batchOf(0, 700, 2, { direct: true, nonlinearUntil: 100 }));
