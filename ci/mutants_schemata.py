@@ -98,7 +98,9 @@ def generate(mutants, src_root, out_root, dropped):
             else:
                 placed[m["id"]] = m
         edits[path] = out["edits"]
-        open(os.path.join(out_root, path), "w", encoding="utf-8").write(out["text"])
+        dst = os.path.join(out_root, path)
+        os.makedirs(os.path.dirname(dst), exist_ok=True)
+        open(dst, "w", encoding="utf-8").write(out["text"])
     return placed, not_switchable, edits
 
 
@@ -181,24 +183,25 @@ def main():
         mutants = [m for m in mutants if re.search(args.only, m["name"])]
     print(f"{len(mutants)} mutants", flush=True)
 
-    # Fresh sources from this tree, then the switch module.
-    for d in ("src", "tests", "benches"):
-        if os.path.isdir(os.path.join(ROOT, d)):
-            shutil.rmtree(os.path.join(tree, d), ignore_errors=True)
-            shutil.copytree(os.path.join(ROOT, d), os.path.join(tree, d), copy_function=shutil.copy2)
-    for f in ("Cargo.toml", "Cargo.lock"):
-        shutil.copy2(os.path.join(ROOT, f), os.path.join(tree, f))
-    lib = os.path.join(tree, "src", "lib.rs")
-    with open(lib, "a", encoding="utf-8") as fh:
-        fh.write(f"\n#[doc(hidden)]\npub mod {SWITCH_MOD};\n")
-    open(os.path.join(tree, "src", f"{SWITCH_MOD}.rs"), "w").write(SWITCH_SRC)
+    # Fresh sources from this tree, then the switch module (not when reusing a build: the
+    # tree's sources must stay the ones built).
+    if not args.skip_build:
+        for d in ("src", "tests", "benches"):
+            if os.path.isdir(os.path.join(ROOT, d)):
+                shutil.rmtree(os.path.join(tree, d), ignore_errors=True)
+                shutil.copytree(os.path.join(ROOT, d), os.path.join(tree, d), copy_function=shutil.copy2)
+        for f in ("Cargo.toml", "Cargo.lock"):
+            shutil.copy2(os.path.join(ROOT, f), os.path.join(tree, f))
+        lib = os.path.join(tree, "src", "lib.rs")
+        with open(lib, "a", encoding="utf-8") as fh:
+            fh.write(f"\n#[doc(hidden)]\npub mod {SWITCH_MOD};\n")
+        open(os.path.join(tree, "src", f"{SWITCH_MOD}.rs"), "w").write(SWITCH_SRC)
 
     build_tool()
+    dropped_path = os.path.join(out, "dropped.json")
     dropped = {}
-    while True:
+    while not args.skip_build:
         placed, not_switchable, edits = generate(mutants, ROOT, tree, dropped)
-        if args.skip_build:
-            break
         t0 = time.time()
         chk = run(["cargo", "check", "--release", "--lib", "--message-format=json"], tree, env)
         bad, cache = set(), {}
@@ -219,9 +222,24 @@ def main():
                 dropped[mid] = msg["message"]["message"]
         print(f"check: {len(bad)} unviable dropped ({time.time() - t0:.0f} s)", flush=True)
         if chk.returncode == 0:
+            json.dump({str(k): v for k, v in dropped.items()}, open(dropped_path, "w"), indent=1)
             break
         if not bad:
             sys.exit(chk.stderr[-4000:])
+    if args.skip_build:
+        # The tree's sources are the ones built: the mutants placed are those marked in them
+        # (the rest did not compile then); nothing is regenerated, so nothing is rebuilt.
+        scratch = os.path.join(out, "regenerated")
+        shutil.rmtree(scratch, ignore_errors=True)
+        placed_all, not_switchable, edits = generate(mutants, ROOT, scratch, {})
+        present = set()
+        for path in edits:
+            text = open(os.path.join(tree, path), encoding="utf-8").read()
+            present |= {int(x) for x in re.findall(r"/\*<M(\d+)\*/", text)}
+        placed = {i: m for i, m in placed_all.items() if i in present}
+        saved = json.load(open(dropped_path)) if os.path.exists(dropped_path) else {}
+        dropped = {i: saved.get(str(i), "did not compile (in the build being reused)")
+                   for i in placed_all if i not in present}
 
     targets = sum((["--test", t] for t in args.tests.split()), [])
     if args.lib:
