@@ -154,6 +154,8 @@ def main():
     ap.add_argument("--only", default=None, help="regex on mutant names")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds per test binary")
     ap.add_argument("--skip-build", action="store_true", help="reuse the tree's last build")
+    ap.add_argument("--retest-missed", action="store_true",
+                    help="test the mutants missed earlier again (after new tests were built)")
     args = ap.parse_args()
 
     tree = os.path.abspath(args.tree)
@@ -287,7 +289,8 @@ def main():
 
     results_path = os.path.join(out, "results.json")
     results = json.load(open(results_path)) if os.path.exists(results_path) else {}
-    todo = [m for m in placed.values() if m["name"] not in results]
+    todo = [m for m in placed.values() if m["name"] not in results
+            or (args.retest_missed and results[m["name"]]["outcome"] == "missed")]
     todo.sort(key=lambda m: (not m["file"].startswith("src/report/"), m["id"]))
     done = 0
     with cf.ThreadPoolExecutor(args.jobs) as pool:
@@ -304,6 +307,8 @@ def main():
     # Pass 2: the slow binaries, for what the fast ones missed.
     missed = [m for m in placed.values() if results.get(m["name"], {}).get("outcome") == "missed"
               and not results[m["name"]].get("deferred_done")]
+    # The nonlinear model's own code first: the slow binaries are its tests.
+    missed.sort(key=lambda m: ("nonlinear" not in m["file"], m["id"]))
     if deferred and missed:
         # The slow binaries test by test, fastest first (timed once on the unmutated build),
         # so that a mutant is caught by the cheapest test that can catch it; each test may
