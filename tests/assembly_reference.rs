@@ -405,3 +405,82 @@ fn a_moment_arm_cylinder_is_assembled_by_its_arm() {
     assert_entrywise("K", &sys.k, &r.stiffness_matrix());
     assert_entrywise("F", &sys.f, &r.damping_matrix());
 }
+
+/// The working range (docs/model.md §9.6) against the reference kinematics: each joint range
+/// ends where its cylinder reaches a stroke end, and the envelope of the tooth tip over the
+/// same grid of the three ranges (reach at ground level by linear interpolation of the
+/// crossings, depth and height) is the reference's to round-off.
+#[test]
+fn the_working_range_follows_the_strokes_and_the_tip_envelope() {
+    use excavator_dyn::assembly::kinematics::working_range;
+    let model = default_model(80.0);
+    let (_, asm) = build(&model);
+    let r = reference(&model, &asm);
+    let step = 2.0;
+    let wr = working_range(&model, step).expect("a range");
+    let pose = [
+        model.pose_deg.theta3,
+        model.pose_deg.theta4,
+        model.pose_deg.theta5,
+    ];
+    let cyl = [
+        &model.cylinders.boom,
+        &model.cylinders.stick,
+        &model.cylinders.bucket,
+    ];
+    let mut ranges = [(0.0, 0.0); 3];
+    for i in 0..3 {
+        let [lo, hi] = wr.joint_ranges_deg[i];
+        ranges[i] = ((lo - pose[i]).to_radians(), (hi - pose[i]).to_radians());
+        for th in [ranges[i].0, ranges[i].1] {
+            let mut q = [0.0; 6];
+            q[i + 3] = th;
+            let c = r.length(i, &q);
+            let to_end = (c - cyl[i].c_min_m).abs().min((c - cyl[i].c_max_m).abs());
+            assert!(
+                to_end < 1e-9,
+                "cylinder {i} at {th} rad: {c} m, stroke [{}, {}]",
+                cyl[i].c_min_m,
+                cyl[i].c_max_m
+            );
+        }
+    }
+    let grid = |(lo, hi): (f64, f64)| {
+        let n = (((hi - lo).to_degrees() / step).ceil() as usize).max(1);
+        (0..=n).map(move |k| lo + (hi - lo) * k as f64 / n as f64)
+    };
+    let ground = -model.support.centre_height_m;
+    let axis = r.pose(&[0.0; 6]).joint[1][0];
+    let (mut reach, mut low, mut high) = (f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for t3 in grid(ranges[0]) {
+        for t5 in grid(ranges[2]) {
+            let mut prev: Option<[f64; 2]> = None;
+            for t4 in grid(ranges[1]) {
+                let tip = r.tip(&[0.0, 0.0, 0.0, t3, t4, t5]);
+                low = low.min(tip[1]);
+                high = high.max(tip[1]);
+                if let Some(p) = prev {
+                    let (a, b) = (p[1] - ground, tip[1] - ground);
+                    if a * b <= 0.0 && a != b {
+                        reach = reach.max(p[0] + (tip[0] - p[0]) * a / (a - b) - axis);
+                    }
+                }
+                prev = Some(tip);
+            }
+        }
+    }
+    println!(
+        "reach {} m (reference {reach}), depth {} m ({}), height {} m ({})",
+        wr.reach_at_ground_m,
+        wr.dig_depth_m,
+        ground - low,
+        wr.cutting_height_m,
+        high - ground
+    );
+    assert!((wr.reach_at_ground_m - reach).abs() < 1e-9, "reach");
+    assert!((wr.dig_depth_m - (ground - low)).abs() < 1e-9, "depth");
+    assert!(
+        (wr.cutting_height_m - (high - ground)).abs() < 1e-9,
+        "height"
+    );
+}

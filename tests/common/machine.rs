@@ -120,6 +120,12 @@ impl<'a> Machine<'a> {
         }
     }
 
+    /// The bucket's tooth tip in the plane at q (L5's s from O5).
+    pub fn tip(&self, q: &[f64; 6]) -> V2 {
+        let pose = self.pose(q);
+        add(pose.joint[4], turn(pose.phi[4], self.model.members[4].s_m))
+    }
+
     /// Pin-to-pin length of cylinder i at q; a moment-arm cylinder's is c0 + r θ.
     pub fn length(&self, i: usize, q: &[f64; 6]) -> f64 {
         if let Attachment::MomentArm {
