@@ -484,3 +484,78 @@ fn the_working_range_follows_the_strokes_and_the_tip_envelope() {
         "height"
     );
 }
+
+/// Over-side lift chart points (docs/model.md §9.6) against the reference kinematics and
+/// statics: at the boom and stick angles reported, O5 is at the requested radius and height;
+/// the tipping load is the restoring moment of every mass about the tipping line (the
+/// bucket's centre at O5 + the curled offset) over the load's arm; the rated load is its
+/// rating fraction; the stroke flag is the cylinders' lengths against their strokes.
+#[test]
+fn lift_chart_points_follow_the_reference_kinematics_and_moments() {
+    use excavator_dyn::assembly::kinematics::{lift_chart_point, LiftChartSettings};
+    let model = default_model(80.0);
+    let (_, asm) = build(&model);
+    let r = reference(&model, &asm);
+    let settings = LiftChartSettings::default();
+    let xt = model.support.tipping_line_m();
+    let axis = r.pose(&[0.0; 6]).joint[1][0];
+    let pose = [model.pose_deg.theta3, model.pose_deg.theta4];
+    let mut outside = 0;
+    for (radius, height) in [
+        (4.5, 0.0),
+        (6.0, 0.0),
+        (7.5, 0.0),
+        (4.5, 3.0),
+        (6.0, 4.5),
+        (3.0, -2.0),
+        (7.0, 2.5),
+    ] {
+        let p = lift_chart_point(&model, radius, height, &settings).expect("reachable");
+        let q = [
+            0.0,
+            0.0,
+            0.0,
+            (p.boom_deg - pose[0]).to_radians(),
+            (p.stick_deg - pose[1]).to_radians(),
+            0.0,
+        ];
+        let at = r.pose(&q);
+        let o5 = at.joint[4];
+        let want = [axis + radius, height - model.support.centre_height_m];
+        assert!(
+            (o5[0] - want[0]).abs() < 1e-9 && (o5[1] - want[1]).abs() < 1e-9,
+            "({radius}, {height}): O5 at {o5:?}, wanted {want:?}"
+        );
+        let restoring: f64 = (0..5)
+            .map(|i| {
+                let x = if i == 4 {
+                    o5[0] + settings.bucket_offset_m[0]
+                } else {
+                    r.centre(&at, i)[0]
+                };
+                model.members[i].mass_kg * (xt - x)
+            })
+            .sum();
+        let tipping = restoring / (o5[0] - xt);
+        assert!(
+            (p.tipping_load_kg - tipping).abs() <= 1e-9 * tipping.abs(),
+            "({radius}, {height}): {} vs {tipping}",
+            p.tipping_load_kg
+        );
+        assert_eq!(
+            p.rated_load_kg,
+            settings.rating_fraction * p.tipping_load_kg
+        );
+        let cyl = [&model.cylinders.boom, &model.cylinders.stick];
+        let within = (0..2).all(|i| {
+            let c = r.length(i, &q);
+            c >= cyl[i].c_min_m && c <= cyl[i].c_max_m
+        });
+        assert_eq!(p.within_strokes, within, "({radius}, {height})");
+        outside += usize::from(!within);
+    }
+    println!("{outside} of the points lie outside a stroke");
+    // Beyond the reach of boom and stick together, and inside the tipping line: no point.
+    assert!(lift_chart_point(&model, 12.0, 0.0, &settings).is_none());
+    assert!(lift_chart_point(&model, 0.5, 1.0, &settings).is_none());
+}
