@@ -777,3 +777,50 @@ fn an_ill_conditioned_mass_matrix_is_refused_with_its_condition_number() {
     println!("{v:?}");
     assert!(has(&v, "/model", "its condition number"), "{v:?}");
 }
+
+/// The notes say what holds: at θ2 = 0 the planar machine's slew is decoupled from the
+/// in-plane coordinates (every M, F, K entry between them is zero), and a cylinder outside
+/// 5-95 % of its stroke is named with its fraction.
+#[test]
+fn notes_state_the_slew_decoupling_and_a_cylinder_near_its_stroke_end() {
+    let base = default_model(80.0);
+    let (sys, asm) = build(&base);
+    let decoupled = (0..6).filter(|&j| j != 2).all(|j| {
+        [&sys.m, &sys.f, &sys.k]
+            .iter()
+            .all(|x| x[(2, j)] == 0.0 && x[(j, 2)] == 0.0)
+    });
+    assert!(decoupled);
+    assert!(
+        asm.notes
+            .iter()
+            .any(|n| n.contains("theta2 (slew) is decoupled")),
+        "{:?}",
+        asm.notes
+    );
+    // The paper's pose has the stick cylinder almost retracted (1 % of its stroke), the
+    // boom's well inside.
+    let stroke_notes: Vec<&String> = asm
+        .notes
+        .iter()
+        .filter(|n| n.contains("of its stroke"))
+        .collect();
+    assert_eq!(stroke_notes.len(), 1, "{stroke_notes:?}");
+    assert!(
+        stroke_notes[0].starts_with("the stick cylinder is at 1 % of its stroke"),
+        "{stroke_notes:?}"
+    );
+    let c3 = derived(&asm, "c3");
+    let mut m = base.clone();
+    let stroke = m.cylinders.boom.c_max_m - m.cylinders.boom.c_min_m;
+    m.cylinders.boom.c_min_m = c3 - 0.03 * stroke;
+    m.cylinders.boom.c_max_m = m.cylinders.boom.c_min_m + stroke;
+    let (_, asm) = build(&m);
+    assert!(
+        asm.notes
+            .iter()
+            .any(|n| n.contains("the boom cylinder is at 3 % of its stroke")),
+        "{:?}",
+        asm.notes
+    );
+}
