@@ -154,6 +154,8 @@ def main():
     ap.add_argument("--only", default=None, help="regex on mutant names")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds per test binary")
     ap.add_argument("--skip-build", action="store_true", help="reuse the tree's last build")
+    ap.add_argument("--deferred-only", action="store_true",
+                    help="skip pass 1: the slow binaries for every mutant missed or not yet tested")
     ap.add_argument("--retest-missed", action="store_true",
                     help="test the mutants missed earlier again (after new tests were built)")
     args = ap.parse_args()
@@ -291,6 +293,11 @@ def main():
     results = json.load(open(results_path)) if os.path.exists(results_path) else {}
     todo = [m for m in placed.values() if m["name"] not in results
             or (args.retest_missed and results[m["name"]]["outcome"] == "missed")]
+    if args.deferred_only:
+        for m in todo:
+            results.setdefault(m["name"], {"outcome": "missed", "by": None, "seconds": 0.0,
+                                           "file": m["file"], "pass_1": "skipped"})
+        todo = []
     todo.sort(key=lambda m: (not m["file"].startswith("src/report/"), m["id"]))
     done = 0
     with cf.ThreadPoolExecutor(args.jobs) as pool:
