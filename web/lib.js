@@ -134,7 +134,8 @@ export function displayUnit(unit) {
  * its nonlinear value (when any run has one), the track reactions [N] and the far track's
  * lift [m]. Runs follow each other (long format), so runs on different time grids mix.
  * `runs`: [{label, coordinates, units, t, exact, direct, nonlinear, far, near, nlFar,
- * nlNear, nlLift}] (per-sample arrays; missing arrays or nulls leave cells empty).
+ * nlNear, nlLift}] (per-sample arrays or Float64Arrays; missing arrays, nulls or NaN leave
+ * cells empty).
  */
 export function samplesCsv(runs) {
   const list = Array.isArray(runs) ? runs : [runs];
@@ -145,7 +146,8 @@ export function samplesCsv(runs) {
       if (!coordinates.includes(c)) coordinates.push(c);
       unit[c] ??= r.units?.[i] ?? (c === "theta0" || c === "x1" ? "m" : "rad");
     });
-  const any = (key) => list.some((r) => (r[key] ?? []).some((v) => v !== null && v !== undefined));
+  const has = (v) => v !== null && v !== undefined && !Number.isNaN(v);
+  const any = (key) => list.some((r) => (r[key] ?? []).some(has));
   const models = ["exact", ...["direct", "nonlinear"].filter(any)];
   const extras = [
     ["far", "far_track [N]"],
@@ -171,7 +173,10 @@ export function samplesCsv(runs) {
           row.push(q && i >= 0 ? q[i] : "");
         }
       }
-      for (const [key] of extras) row.push(r[key]?.[k] ?? "");
+      for (const [key] of extras) {
+        const v = r[key]?.[k];
+        row.push(has(v) ? v : "");
+      }
       rows.push(row.join(","));
     }
   }

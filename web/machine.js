@@ -6,6 +6,7 @@
 import { chainOf, drawing } from "./kinematics.js";
 import { fmt } from "./lib.js";
 import { $, el, svg, hook } from "./dom.js";
+import { valueAt } from "./run.js";
 
 const FACTORS = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000];
 const rot = (phi, [x, z]) => [x * Math.cos(phi) - z * Math.sin(phi), x * Math.sin(phi) + z * Math.cos(phi)];
@@ -163,7 +164,7 @@ export class MachineView {
     if (src === "nonlinear") while (j > 0 && !run.nonlinearRows.has(j)) j--;
     const row = src === "nonlinear" ? run.nonlinearRows.row(j) : run.exactRows.row(k);
     if (row) names.forEach((c, i) => (q[i] = row[run.coordinates.indexOf(c)] ?? 0));
-    x1 = src === "nonlinear" ? (run.nlX1[j] ?? 0) : run.coordinates.includes("x1") ? (row?.[run.coordinates.indexOf("x1")] ?? 0) : 0;
+    x1 = src === "nonlinear" ? (valueAt(run.nlX1, j) ?? 0) : run.coordinates.includes("x1") ? (row?.[run.coordinates.indexOf("x1")] ?? 0) : 0;
     return { q, x1, kind: src, t: run.t[k], k, j };
   }
 
@@ -240,7 +241,7 @@ export class MachineView {
     const ms = performance.now() - t0;
     this.drawTimes.push(ms);
     if (this.drawTimes.length > 200) this.drawTimes.shift();
-    const lift = st.kind === "nonlinear" && st.j !== undefined ? (this.run.nlLift[st.j] ?? 0) : null;
+    const lift = st.kind === "nonlinear" && st.j !== undefined ? (valueAt(this.run.nlLift, st.j) ?? 0) : null;
     const scale = this.describe(factor);
     const what =
       st.kind === "mode"

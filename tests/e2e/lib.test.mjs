@@ -31,6 +31,7 @@ import {
 } from "../../web/lib.js";
 import { Decimation, Columns, Decimator, transferables, drawable } from "../../web/decimation.js";
 import { chainOf, drawing } from "../../web/kinematics.js";
+import { Column, Rows, Run, valueAt } from "../../web/run.js";
 import { FIELDS, OIL } from "../../web/fields.js";
 
 test("JSON pointers follow RFC 6901 escaping", () => {
@@ -465,4 +466,111 @@ test("a payload sweep: a point mass at the request's point or the bucket's mass 
   assert.notEqual(values[1].point_mass.at_m, values[2].point_mass.at_m, "each case its own array");
   assert.deepEqual(values.map(payloadMass), [0, 500, 1000]);
   assert.deepEqual(spaced(5, 5, 1), [5]);
+});
+
+test("a column grows by whole batches past its capacity; strided copies and absent values read back in order", () => {
+  const c = new Column();
+  assert.equal(c.view().length, 0);
+  const src = Float64Array.from({ length: 1000 }, (_, k) => k);
+  c.append(src, 1000);
+  const v = c.view();
+  assert.equal(c.view(), v, "the view is kept until the next append");
+  c.append(src.subarray(0, 600), 600); // 1600: past the first capacity (1024)
+  assert.notEqual(c.view(), v);
+  const strided = Float64Array.from({ length: 3 * 500 }, (_, k) => -k);
+  c.append(strided, 500, 3, 2); // every third value from the third: -2, -5, …
+  c.appendAbsent(10);
+  c.append(src, 5, 1, 7); // 7 … 11
+  const all = c.view();
+  assert.equal(all.length, 1000 + 600 + 500 + 10 + 5);
+  assert.equal(all[999], 999);
+  assert.equal(all[1000], 0);
+  assert.equal(all[1599], 599);
+  assert.equal(all[1600], -2);
+  assert.equal(all[2099], -(3 * 499 + 2));
+  assert.ok(Number.isNaN(all[2100]) && Number.isNaN(all[2109]));
+  assert.deepEqual([...all.subarray(2110)], [7, 8, 9, 10, 11]);
+  assert.ok(c.data.length >= all.length && c.data.length < 2 * 4096, "capacity doubles, not one buffer per batch");
+  assert.equal(valueAt(all, 2100), null);
+  assert.equal(valueAt(all, all.length), null, "past the end reads as none");
+  assert.equal(valueAt(all, 1600), -2);
+  // Rows: packed rows copied whole, a NaN first value an absent row (reading 0, as before).
+  const r = new Rows();
+  r.pushFlat(Float64Array.of(1, 2, NaN, NaN, 5, 6), 3, 2);
+  r.pushFlat(Float64Array.of(7, 8, 0, 0, NaN, 9, 9, 9), 2, 2, 4);
+  assert.equal(r.length, 5);
+  assert.deepEqual(r.toArray().map((x) => (x ? [...x] : null)), [[1, 2], null, [5, 6], [7, 8], null]);
+  assert.equal(r.get(1, 0), 0);
+});
+
+/** The NDJSON sample event of row j of a batchOf (nulls where the batch has NaN). */
+function sampleEvent(b, j) {
+  const w = b.width;
+  const nw = w + 4;
+  const row = (a, from, n) => (a && !Number.isNaN(a[from]) ? [...a.subarray(from, from + n)] : undefined);
+  const q = row(b.nl, j * nw, w);
+  return {
+    event: "sample",
+    t: b.t[j],
+    exact: row(b.exact, j * w, w),
+    direct: row(b.direct, j * w, w),
+    far_track_n: b.far[j],
+    near_track_n: b.near[j],
+    nonlinear: q && { q, x1_m: b.nl[j * nw + w], near_track_n: b.nl[j * nw + w + 1], far_track_n: b.nl[j * nw + w + 2], far_track_lift_m: b.nl[j * nw + w + 3] },
+  };
+}
+
+test("a run's samples: batches appended as columns read as the samples one by one, after the batches' buffers moved on", () => {
+  const w = 3;
+  const head = { event: "run", coordinates: ["theta0", "theta1", "theta3"], samples: 5000, sampling: { interval_s: 1e-3, t_end_s: 4.999 }, direct: { method: "newmark" }, nonlinear: {} };
+  const batched = new Run("b", {});
+  const single = new Run("s", {});
+  batched.handle(head);
+  single.handle(head);
+  for (const [k0, n] of [[0, 4096], [4096, 904]]) {
+    const b = batchOf(k0, n, w, { direct: true, nonlinearUntil: 2500 });
+    for (let j = 0; j < n; j++) single.handle(sampleEvent(b, j));
+    batched.samples({ ...b, bytes: new Uint8Array(1) });
+    // The page transfers the batch to the decimation worker next: its buffers are detached.
+    structuredClone(b, { transfer: ["t", "exact", "direct", "far", "near", "nl"].map((k) => b[k].buffer) });
+    assert.equal(b.t.length, 0, "the batch's buffers moved");
+  }
+  for (const r of [batched, single]) {
+    assert.equal(r.t.length, 5000);
+    assert.equal(r.far.length, 5000);
+    assert.equal(r.nlLift.length, 5000);
+    assert.equal(r.exactRows.length, 5000);
+    assert.equal(r.t[4999], 4999e-3);
+    assert.equal(r.near[4097], 40_000 - 4097);
+    assert.equal(r.exactRows.get(4500, 2), Math.sin(45 + 2) * 3);
+    assert.equal(r.directRows.get(10, 1), Math.cos(0.1 + 1));
+    assert.deepEqual([...r.nonlinearRows.row(2499)], [-2499, -2500, -2501]);
+    assert.equal(r.nonlinearRows.row(2500), null, "the nonlinear model ended at sample 2500");
+    assert.equal(valueAt(r.nlX1, 2499), 2499);
+    assert.equal(valueAt(r.nlLift, 2499), 4 * 2499);
+    assert.equal(valueAt(r.nlFar, 2500), null);
+  }
+  for (const c of ["t", "far", "near", "nlFar", "nlNear", "nlLift", "nlX1"]) assert.deepEqual(batched[c], single[c], c);
+  assert.deepEqual(batched.series("reaction:nl-far"), single.series("reaction:nl-far"));
+  assert.equal(batched.series("reaction:nl-far")[2499], 3 * 2499 * 1e-3);
+  assert.equal(batched.series("reaction:nl-far")[2500], null);
+  assert.deepEqual(batched.series("exact:theta3"), single.series("exact:theta3"));
+  assert.equal(batched.lines.length, 2, "a batch's bytes kept by reference, one entry a batch");
+  // The CSV export of the run (as exports.js gives it): values in order, empty cells where none.
+  const csv = (r) =>
+    samplesCsv({ label: r.label, coordinates: r.coordinates, units: r.units, t: r.t, exact: r.exactRows.toArray(), direct: r.directRows.toArray(), nonlinear: r.nonlinearRows.toArray(), far: r.far, near: r.near, nlFar: r.nlFar, nlNear: r.nlNear, nlLift: r.nlLift });
+  const rows = csv(batched).split("\n");
+  assert.equal(rows.length, 1 + 5000 + 1);
+  assert.equal(rows[0].split(",").length, 2 + 3 * w + 5);
+  assert.deepEqual(rows[2500].split(",").slice(-3), [String(3 * 2499), String(2 * 2499), String(4 * 2499)]);
+  assert.deepEqual(rows[2501].split(",").slice(-5), [String(50_000 + 1000 * Math.sin(0.02 * 2500)), String(40_000 - 2500), "", "", ""]);
+  assert.deepEqual(csv(batched).split("\n").slice(1).map((l) => l.slice(1)), csv(single).split("\n").slice(1).map((l) => l.slice(1)));
+  // Without a nonlinear model its columns stay empty.
+  const linear = new Run("l", {});
+  linear.handle({ ...head, nonlinear: undefined });
+  linear.samples({ ...batchOf(0, 100, w), bytes: new Uint8Array(1) });
+  assert.equal(linear.t.length, 100);
+  assert.equal(linear.nlX1.length, 0);
+  assert.equal(linear.nonlinearRows.row(5), null);
+  assert.equal(linear.directRows.row(5), null);
 });
