@@ -169,3 +169,27 @@ export function drawing(chain, q, x1 = 0) {
     groundZ: -h,
   };
 }
+
+/**
+ * The largest first-order excursions of rows `from` … `to` − 1 of `data` (rows of `width`,
+ * as Run.exactRows stores them) into `peak`: `under` the largest Σ c·|q| over the
+ * columns `at[0..2]` (θ0, θ1, x1), `arm` over `at[3..5]` (θ3 … θ5), with the weights
+ * `c`; a column at −1 (not in the run) counts 0. One tight loop over the flat buffer: a
+ * streaming run's new samples cost little even before the function is optimized.
+ */
+export function peaks(peak, data, width, from, to, at, c) {
+  const w = at.map((i, j) => (i >= 0 ? c[j] : 0));
+  const [a0, a1, a2, a3, a4, a5] = at.map((i) => Math.max(i, 0));
+  const [w0, w1, w2, w3, w4, w5] = w;
+  let under = peak.under;
+  let arm = peak.arm;
+  for (let k = from, o = from * width; k < to; k++, o += width) {
+    const u = w0 * Math.abs(data[o + a0]) + w1 * Math.abs(data[o + a1]) + w2 * Math.abs(data[o + a2]);
+    const m = w3 * Math.abs(data[o + a3]) + w4 * Math.abs(data[o + a4]) + w5 * Math.abs(data[o + a5]);
+    if (u > under) under = u;
+    if (m > arm) arm = m;
+  }
+  peak.under = under;
+  peak.arm = arm;
+  return peak;
+}

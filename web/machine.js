@@ -3,7 +3,7 @@
 // with a stated exaggeration factor, the nonlinear solution as it is (the far track
 // lifting, the machine tipping), or an undamped mode shape. A time slider and Play.
 
-import { chainOf, drawing } from "./kinematics.js";
+import { chainOf, drawing, peaks } from "./kinematics.js";
 import { fmt } from "./lib.js";
 import { $, el, svg, hook } from "./dom.js";
 import { valueAt } from "./run.js";
@@ -11,6 +11,10 @@ import { valueAt } from "./run.js";
 const FACTORS = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000];
 const rot = (phi, [x, z]) => [x * Math.cos(phi) - z * Math.sin(phi), x * Math.sin(phi) + z * Math.cos(phi)];
 const add = (a, b) => [a[0] + b[0], a[1] + b[1]];
+/** Text set only when it changes (no DOM mutation, no relayout, for the same words). */
+const setText = (e, text) => {
+  if (e.textContent !== text) e.textContent = text;
+};
 
 /** The largest factor from FACTORS that keeps a motion of `reach` metres under `target`. */
 export function niceFactor(reach, target = 0.35) {
@@ -207,13 +211,8 @@ export class MachineView {
       const j = this.rest.joints;
       const arm = (k) => Math.hypot(j[5][0] - j[k][0], j[5][1] - j[k][1]);
       const [l3, l4, l5] = [arm(2), arm(3), arm(4)];
-      const peak = this.autoPeak;
       const rows = run.exactRows;
-      const v = (k, i) => (i >= 0 ? Math.abs(rows.get(k, i)) : 0);
-      for (let k = this.autoDone; k < rows.length; k++) {
-        peak.under = Math.max(peak.under, v(k, i0) + r * v(k, i1) + v(k, ix));
-        peak.arm = Math.max(peak.arm, l3 * v(k, i3) + l4 * v(k, i4) + l5 * v(k, i5));
-      }
+      const peak = peaks(this.autoPeak, rows.data, rows.width, this.autoDone, rows.length, [i0, i1, ix, i3, i4, i5], [1, r, 1, l3, l4, l5]);
       this.autoDone = rows.length;
       this.auto = { under: niceFactor(peak.under, 0.08), arm: niceFactor(peak.arm, 0.35) };
     }
@@ -250,10 +249,12 @@ export class MachineView {
           ? `nonlinear solution, ${scale}${factor.under === 1 && factor.arm === 1 ? " (true scale)" : ""}`
           : `linear exact solution, ${scale}`;
     const time = st.t !== undefined ? `t = ${fmt(st.t, 4)} s` : "at rest";
-    this.readout.textContent = st.kind === "mode" ? what : `${time}: ${what}`;
-    this.caption.textContent =
+    setText(this.readout, st.kind === "mode" ? what : `${time}: ${what}`);
+    setText(
+      this.caption,
       `Side view across the tracks (X to the manipulator, Z up), drawn from the model's geometry; ${what}.` +
-      (lift !== null ? ` Far track ${lift > 0 ? `${fmt(lift * 1000, 3)} mm above the ground` : "on the ground"}.` : "");
+        (lift !== null ? ` Far track ${lift > 0 ? `${fmt(lift * 1000, 3)} mm above the ground` : "on the ground"}.` : ""),
+    );
     hook.machine = {
       factor,
       source: st.kind,
@@ -360,7 +361,8 @@ export class MachineView {
         }),
       );
     }
-    this.svg.setAttribute("viewBox", `${x0} ${-z1} ${x1 - x0} ${z1 - z0}`);
+    const box = `${x0} ${-z1} ${x1 - x0} ${z1 - z0}`;
+    if (this.svg.getAttribute("viewBox") !== box) this.svg.setAttribute("viewBox", box);
     this.patch(g);
   }
 

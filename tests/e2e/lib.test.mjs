@@ -30,7 +30,7 @@ import {
   spaced,
 } from "../../web/lib.js";
 import { Decimation, Columns, Decimator, transferables, drawable } from "../../web/decimation.js";
-import { chainOf, drawing } from "../../web/kinematics.js";
+import { chainOf, drawing, peaks } from "../../web/kinematics.js";
 import { Column, Rows, Run, valueAt } from "../../web/run.js";
 import { FIELDS, OIL } from "../../web/fields.js";
 
@@ -573,4 +573,27 @@ test("a run's samples: batches appended as columns read as the samples one by on
   assert.equal(linear.nlX1.length, 0);
   assert.equal(linear.nonlinearRows.row(5), null);
   assert.equal(linear.directRows.row(5), null);
+});
+
+test("the machine's exaggeration peaks: every row read once, in any number of calls, a missing coordinate counting 0", () => {
+  const width = 4;
+  const n = 3000;
+  const data = Float64Array.from({ length: n * width }, (_, m) => Math.sin(0.37 * m) * (1 + (m % 7)));
+  const at = [0, 1, -1, 2, 3, -1]; // θ0, θ1, no x1; θ3, θ4, no θ5
+  const c = [1, 2.5, 1, 4, 3, 2];
+  let under = 0;
+  let arm = 0;
+  for (let k = 0; k < n; k++) {
+    const q = (i) => Math.abs(data[k * width + i]);
+    under = Math.max(under, q(0) + 2.5 * q(1));
+    arm = Math.max(arm, 4 * q(2) + 3 * q(3));
+  }
+  const once = peaks({ under: 0, arm: 0 }, data, width, 0, n, at, c);
+  assert.deepEqual(once, { under, arm });
+  const inParts = { under: 0, arm: 0 };
+  for (const [from, to] of [[0, 1], [1, 1000], [1000, 1000], [1000, n]]) peaks(inParts, data, width, from, to, at, c);
+  assert.deepEqual(inParts, once);
+  const head = peaks({ under: 0, arm: 0 }, data, width, 0, 10, at, c);
+  assert.ok(head.under < once.under || head.arm < once.arm, "the first rows only: smaller peaks");
+  assert.deepEqual(peaks({ under: 7, arm: 0 }, data, width, 5, 5, at, c), { under: 7, arm: 0 }, "no rows: the peaks kept");
 });
