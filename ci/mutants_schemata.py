@@ -138,6 +138,30 @@ def culprits(msg, tree, edits, cache):
     return None
 
 
+def summarize(results_path):
+    """Markdown: outcomes per file, then the missed mutants by function (pass 1 only where
+    the slow binaries have not run on them yet)."""
+    results = json.load(open(results_path))
+    kinds = ["caught", "timeout", "missed", "unviable", "not_switchable"]
+    files = sorted({r["file"] for r in results.values()})
+    print("| file | " + " | ".join(kinds) + " | missed, slow binaries not run |")
+    print("|---|" + "---|" * (len(kinds) + 1))
+    for f in files:
+        rs = [r for r in results.values() if r["file"] == f]
+        counts = [sum(r["outcome"] == k for r in rs) for k in kinds]
+        pending = sum(r["outcome"] == "missed" and not r.get("deferred_done") for r in rs)
+        print(f"| {f} | " + " | ".join(map(str, counts)) + f" | {pending} |")
+    by_fn = {}
+    for name, r in results.items():
+        if r["outcome"] == "missed":
+            fn = name.rsplit(" in ", 1)[-1] if " in " in name else name.split("replace ", 1)[-1].split(" ")[0]
+            by_fn.setdefault((r["file"], fn), []).append((name, r.get("deferred_done", False)))
+    print()
+    for (f, fn), names in sorted(by_fn.items()):
+        done = sum(d for _, d in names)
+        print(f"- {f} `{fn}`: {len(names)} missed ({done} after the slow binaries too)")
+
+
 def run(cmd, cwd, env=None, timeout=None):
     return subprocess.run(cmd, cwd=cwd, env=env, timeout=timeout, capture_output=True, text=True)
 
@@ -158,7 +182,14 @@ def main():
                     help="skip pass 1: the slow binaries for every mutant missed or not yet tested")
     ap.add_argument("--retest-missed", action="store_true",
                     help="test the mutants missed earlier again (after new tests were built)")
+    ap.add_argument("--record-only", action="store_true",
+                    help="with --skip-build: record the unviable and not switchable mutants, test nothing")
+    ap.add_argument("--summary", action="store_true",
+                    help="print the results so far (per file and outcome, the missed by function) and exit")
     args = ap.parse_args()
+    if args.summary:
+        summarize(os.path.join(os.path.abspath(args.tree), "schemata-out", "results.json"))
+        return
 
     tree = os.path.abspath(args.tree)
     out = os.path.join(tree, "schemata-out")
@@ -291,6 +322,18 @@ def main():
 
     results_path = os.path.join(out, "results.json")
     results = json.load(open(results_path)) if os.path.exists(results_path) else {}
+
+    def record_untestable():
+        for mid, why in dropped.items():
+            m = next(x for x in mutants if x["id"] == mid)
+            results[m["name"]] = {"outcome": "unviable", "by": why, "seconds": 0, "file": m["file"]}
+        for m in not_switchable:
+            results[m["name"]] = {"outcome": "not_switchable", "by": m.get("why"), "seconds": 0, "file": m["file"]}
+        json.dump(results, open(results_path, "w"), indent=1)
+
+    record_untestable()  # now, so that an interrupted run still reports them
+    if args.record_only:
+        return
     todo = [m for m in placed.values() if m["name"] not in results
             or (args.retest_missed and results[m["name"]]["outcome"] == "missed")]
     if args.deferred_only:
@@ -356,12 +399,7 @@ def main():
                 r["seconds"] = round(r["seconds"] + secs, 1)
                 print(f"pass 2 {outcome}: {m['name']}", flush=True)
                 json.dump(results, open(results_path, "w"), indent=1)
-    for mid, why in dropped.items():
-        m = next(x for x in mutants if x["id"] == mid)
-        results[m["name"]] = {"outcome": "unviable", "by": why, "seconds": 0, "file": m["file"]}
-    for m in not_switchable:
-        results[m["name"]] = {"outcome": "not_switchable", "by": None, "seconds": 0, "file": m["file"]}
-    json.dump(results, open(results_path, "w"), indent=1)
+    record_untestable()
     for kind in ("caught", "missed", "timeout", "unviable", "not_switchable"):
         names = sorted(n for n, r in results.items() if r["outcome"] == kind)
         open(os.path.join(out, f"{kind}.txt"), "w").write("".join(n + "\n" for n in names))
