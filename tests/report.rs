@@ -937,8 +937,7 @@ fn mirrored_and_still_runs_follow_the_same_definitions() {
         .unwrap()
         .velocity
         .insert("theta3".into(), 2.0);
-    let prepared = pipeline::prepare(req.clone(), &Limits::default()).expect("valid");
-    let (events, outcome) = pipeline::collect(&prepared, &Control::unlimited());
+    let (events, outcome) = run_request(req.clone());
     assert_eq!(outcome, Outcome::Completed { verdict: None });
     pressures_follow_the_volume_change(&events);
     let sum = summary(&events);
@@ -954,8 +953,7 @@ fn mirrored_and_still_runs_follow_the_same_definitions() {
 
     req.initial.as_mut().unwrap().velocity.clear();
     req.initial.as_mut().unwrap().displacement.clear();
-    let prepared = pipeline::prepare(req, &Limits::default()).expect("valid");
-    let (events, outcome) = pipeline::collect(&prepared, &Control::unlimited());
+    let (events, outcome) = run_request(req);
     assert_eq!(outcome, Outcome::Completed { verdict: None });
     let sum = summary(&events);
     let st = sum.stability.as_ref().unwrap();
@@ -1000,8 +998,7 @@ fn classical_difference_is_round_off_exactly_when_damping_is_proportional() {
         .expect("a request")
     };
     let classical = |req: RunRequest| {
-        let prepared = pipeline::prepare(req, &Limits::default()).expect("valid");
-        let (events, outcome) = pipeline::collect(&prepared, &Control::unlimited());
+        let (events, outcome) = run_request(req);
         assert_eq!(outcome, Outcome::Completed { verdict: None });
         summary(&events).classical_modal.max_rel_diff
     };

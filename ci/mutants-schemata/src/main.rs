@@ -272,7 +272,7 @@ struct Tree {
     children: Vec<Tree>,
 }
 
-fn render_span(src: &str, range: Range, kids: &[Tree], edits: &[Edit]) -> String {
+fn render_span(src: &str, range: Range, kids: &[&Tree], edits: &[Edit]) -> String {
     let mut out = String::new();
     let mut pos = range.0;
     for k in kids {
@@ -282,11 +282,10 @@ fn render_span(src: &str, range: Range, kids: &[Tree], edits: &[Edit]) -> String
             .holes
             .iter()
             .map(|&h| {
-                let inside: Vec<Tree> = k
+                let inside: Vec<&Tree> = k
                     .children
                     .iter()
                     .filter(|c| within(edits[c.edit].range, h))
-                    .map(clone_tree)
                     .collect();
                 render_span(src, h, &inside, edits)
             })
@@ -303,11 +302,13 @@ fn render_span(src: &str, range: Range, kids: &[Tree], edits: &[Edit]) -> String
     out
 }
 
-fn clone_tree(t: &Tree) -> Tree {
-    Tree {
-        edit: t.edit,
-        children: t.children.iter().map(clone_tree).collect(),
-    }
+/// The one rewrite of a guard, which its arm's deletion and the guard's constants share.
+fn guard_edit(by_node: &mut BTreeMap<(usize, usize, u8), Edit>, g: Range) -> &mut Edit {
+    by_node.entry((g.0, g.1, 6)).or_insert(Edit {
+        range: g,
+        holes: vec![g],
+        kind: Kind::Guard(vec![], vec![]),
+    })
 }
 
 fn within(inner: Range, outer: Range) -> bool {
@@ -420,12 +421,7 @@ fn main() {
             },
             "MatchArm" => match sites.at.get(&at) {
                 Some(Site::Arm { guard: Some(g), .. }) => {
-                    let e = by_node.entry((g.0, g.1, 6)).or_insert(Edit {
-                        range: *g,
-                        holes: vec![*g],
-                        kind: Kind::Guard(vec![], vec![]),
-                    });
-                    if let Kind::Guard(_, d) = &mut e.kind {
+                    if let Kind::Guard(_, d) = &mut guard_edit(&mut by_node, *g).kind {
                         d.push(id);
                     }
                 }
@@ -448,12 +444,7 @@ fn main() {
                 let arm = sites.guard_of.get(&at).and_then(|p| sites.at.get(p));
                 match arm {
                     Some(Site::Arm { guard: Some(g), .. }) => {
-                        let e = by_node.entry((g.0, g.1, 6)).or_insert(Edit {
-                            range: *g,
-                            holes: vec![*g],
-                            kind: Kind::Guard(vec![], vec![]),
-                        });
-                        if let Kind::Guard(c, _) = &mut e.kind {
+                        if let Kind::Guard(c, _) = &mut guard_edit(&mut by_node, *g).kind {
                             c.push((id, repl));
                         }
                     }
@@ -518,7 +509,12 @@ fn main() {
             }
         }
     }
-    let out = render_span(&text, (0, text.len()), &roots, &edits);
+    let out = render_span(
+        &text,
+        (0, text.len()),
+        &roots.iter().collect::<Vec<_>>(),
+        &edits,
+    );
     let map: BTreeMap<String, Vec<u64>> = edits
         .iter()
         .enumerate()
