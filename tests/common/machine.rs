@@ -89,7 +89,8 @@ impl<'a> Machine<'a> {
         add(pose.joint[i], turn(pose.phi[i], self.model.members[i].t_m))
     }
 
-    fn cylinder(&self, i: usize) -> &Cylinder {
+    /// Cylinder i of the request: 0 boom, 1 stick, 2 bucket.
+    pub fn cylinder(&self, i: usize) -> &Cylinder {
         let c = &self.model.cylinders;
         [&c.boom, &c.stick, &c.bucket][i]
     }
