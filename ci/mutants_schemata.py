@@ -171,7 +171,7 @@ def main():
     ap.add_argument("files", nargs="*", default=["src/report/*.rs", "src/assembly/*.rs", "src/assembly/nonlinear/*.rs"])
     ap.add_argument("--tree", default=os.path.join(ROOT, "target", "schemata-tree"))
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--tests", default="report assembly_reference excavator_model paper pipeline properties linear_model nonlinear")
+    ap.add_argument("--tests", default="nonlinear_reference report assembly_reference excavator_model paper pipeline properties linear_model nonlinear")
     ap.add_argument("--defer", default="nonlinear",
                     help="slow test binaries run only for the mutants the others miss")
     ap.add_argument("--lib", action="store_true", help="also run the crate's unit tests")
@@ -221,7 +221,7 @@ def main():
     # Fresh sources from this tree, then the switch module (not when reusing a build: the
     # tree's sources must stay the ones built).
     if not args.skip_build:
-        for d in ("src", "tests", "benches"):
+        for d in ("src", "tests", "benches", "web", "api"):
             if os.path.isdir(os.path.join(ROOT, d)):
                 shutil.rmtree(os.path.join(tree, d), ignore_errors=True)
                 shutil.copytree(os.path.join(ROOT, d), os.path.join(tree, d), copy_function=shutil.copy2)
@@ -295,7 +295,7 @@ def main():
         if msg.get("reason") == "compiler-artifact" and msg.get("executable") and msg["profile"]["test"]:
             binaries.append((msg["target"]["name"], msg["executable"]))
     # Fastest first, so that most mutants are caught by the cheap binaries.
-    order = {n: i for i, n in enumerate(["assembly_reference", "linear_model", "excavator_model", "report", "properties", "paper", "pipeline"])}
+    order = {n: i for i, n in enumerate(["nonlinear_reference", "assembly_reference", "linear_model", "excavator_model", "report", "properties", "paper", "pipeline"])}
     binaries.sort(key=lambda b: order.get(b[0], 99))
     print("binaries: " + " ".join(n for n, _ in binaries), flush=True)
 

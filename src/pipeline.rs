@@ -805,6 +805,7 @@ impl Prepared {
                 .collect(),
             cylinders: model.cylinders.iter().map(|c| c.name.clone()).collect(),
             weight_n: model.weight_n(),
+            far_stiffness_n_per_m: model.shoes[1].stiffness_n_per_m(),
             rest_is_equilibrium: model.rest_is_equilibrium,
         };
         let result = nl_solver::with_stepper(model, &y0, tol, t_end, max_steps, |main| {

@@ -360,8 +360,7 @@ impl<'a> Reference<'a> {
                 if self.settings.dampers {
                     // The damping share of the ground's load: the whole load where it
                     // pushes, less its elastic part where δ > 0, on ∂Z/∂q_k.
-                    let dz =
-                        |s: f64| diff(1e-4, |e| self.shoe_point(&shifted(q, &dir, e), s)[1]);
+                    let dz = |s: f64| diff(1e-4, |e| self.shoe_point(&shifted(q, &dir, e), s)[1]);
                     if let Some((lo, hi)) = self.bearing(q, v, i) {
                         *o += simpson(lo, hi, |s| self.load(q, v, i, s) * dz(s));
                     }

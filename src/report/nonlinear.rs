@@ -28,6 +28,9 @@ pub struct NonlinearSetup {
     pub chambers: Vec<(String, f64, Option<f64>)>,
     pub cylinders: Vec<String>,
     pub weight_n: f64,
+    /// Ground stiffness under the far track [N/m]: turns its reaction into the equivalent
+    /// penetration, so that the contact function is in metres on both sides of lift-off.
+    pub far_stiffness_n_per_m: f64,
     pub rest_is_equilibrium: bool,
 }
 
@@ -131,11 +134,11 @@ impl NonlinearIndicators {
         }
     }
 
-    /// A signed contact function of the far track: its reaction per unit stiffness while it
-    /// carries load, minus its clearance once lifted (a zero crossing is lift-off).
-    fn contact_sign(o: &Observation) -> f64 {
+    /// A signed contact function of the far track [m]: its reaction per unit stiffness while
+    /// it carries load, minus its clearance once lifted (a zero crossing is lift-off).
+    fn contact_sign(&self, o: &Observation) -> f64 {
         if o.far_track_n > 0.0 {
-            o.far_track_n
+            o.far_track_n / self.setup.far_stiffness_n_per_m
         } else {
             -o.far_lift_m()
         }
@@ -153,7 +156,7 @@ impl NonlinearIndicators {
                     t
                 }
             };
-            let (a, b) = (Self::contact_sign(&prev), Self::contact_sign(o));
+            let (a, b) = (self.contact_sign(&prev), self.contact_sign(o));
             if prev.far_track_n > 0.0 && o.far_lifted() {
                 self.open = Some(LiftOffInterval {
                     start_s: cross(a, b),

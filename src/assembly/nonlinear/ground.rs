@@ -59,6 +59,11 @@ fn positive_part<D: Scalar>(a: D, b: D, lo: D, hi: D) -> Option<(D, D)> {
 }
 
 impl Shoe {
+    /// The foundation's stiffness under the whole shoe, κ w = k_o [N/m].
+    pub fn stiffness_n_per_m(&self) -> f64 {
+        self.kappa * self.width_m
+    }
+
     /// Shoe edges in local s.
     pub fn edges(&self) -> (f64, f64) {
         (
