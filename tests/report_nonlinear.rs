@@ -203,12 +203,12 @@ fn chamber_times_and_volumes_are_trapezoids_over_the_steps() {
     // chamber 4's relief flow is 2t m³/s (volume ∫0..3 = 9 m³, exact for a trapezoid);
     // the stick's stop carries 1, 3, 0, 0 MN (contact 1 + ½ = 1.5 s).
     let stick = [1e6, 3e6, 0.0, 0.0];
-    for k in 0..4 {
+    for (k, stick) in stick.into_iter().enumerate() {
         let t = k as f64;
         let mut o = observation(0.001);
         o.cavitating[1] = k == 1 || k == 2;
         o.relief_flows_m3_s[4] = 2.0 * t;
-        o.stop_forces_n[1] = stick[k];
+        o.stop_forces_n[1] = stick;
         for j in 0..NCH {
             o.pressures_pa[j] = 1e6 * (j as f64 + 1.0) * (1.0 + 0.3 * (t + j as f64).sin());
         }
