@@ -171,7 +171,7 @@ def main():
     ap.add_argument("files", nargs="*", default=["src/report/*.rs", "src/assembly/*.rs", "src/assembly/nonlinear/*.rs"])
     ap.add_argument("--tree", default=os.path.join(ROOT, "target", "schemata-tree"))
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--tests", default="nonlinear_reference report assembly_reference excavator_model paper pipeline properties linear_model nonlinear")
+    ap.add_argument("--tests", default="nonlinear_reference report_nonlinear report assembly_reference excavator_model paper pipeline properties linear_model nonlinear")
     ap.add_argument("--defer", default="nonlinear",
                     help="slow test binaries run only for the mutants the others miss")
     ap.add_argument("--lib", action="store_true", help="also run the crate's unit tests")
@@ -295,7 +295,7 @@ def main():
         if msg.get("reason") == "compiler-artifact" and msg.get("executable") and msg["profile"]["test"]:
             binaries.append((msg["target"]["name"], msg["executable"]))
     # Fastest first, so that most mutants are caught by the cheap binaries.
-    order = {n: i for i, n in enumerate(["nonlinear_reference", "assembly_reference", "linear_model", "excavator_model", "report", "properties", "paper", "pipeline"])}
+    order = {n: i for i, n in enumerate(["nonlinear_reference", "report_nonlinear", "assembly_reference", "linear_model", "excavator_model", "report", "properties", "paper", "pipeline"])}
     binaries.sort(key=lambda b: order.get(b[0], 99))
     print("binaries: " + " ".join(n for n, _ in binaries), flush=True)
 
@@ -322,6 +322,10 @@ def main():
 
     results_path = os.path.join(out, "results.json")
     results = json.load(open(results_path)) if os.path.exists(results_path) else {}
+    # Results of earlier listings of the files listed now (their lines have moved) are stale.
+    listed_files = {m["file"] for m in mutants}
+    names = {m["name"] for m in mutants}
+    results = {n: r for n, r in results.items() if r["file"] not in listed_files or n in names}
 
     def record_untestable():
         for mid, why in dropped.items():

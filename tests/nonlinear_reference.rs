@@ -251,7 +251,18 @@ impl<'a> Reference<'a> {
     }
 
     /// Chamber volumes of cylinder i at length c.
+    /// Chamber volumes of cylinder i at length c: never below a thousandth of the dead
+    /// volume (docs/model.md §10: a piston driven that far has left any physical range).
     fn volumes(&self, i: usize, c: f64) -> (f64, f64) {
+        let cyl = self.m.cylinder(i);
+        let (h, r) = self.raw_volumes(i, c);
+        (
+            h.max(1e-3 * cyl.dead_volume_head_m3),
+            r.max(1e-3 * cyl.dead_volume_rod_m3),
+        )
+    }
+
+    fn raw_volumes(&self, i: usize, c: f64) -> (f64, f64) {
         let cyl = self.m.cylinder(i);
         (
             self.m.head_area(i) * (c - cyl.c_min_m) + cyl.dead_volume_head_m3,
@@ -332,8 +343,12 @@ impl<'a> Reference<'a> {
             let (c, c0) = (self.length(q, i), self.length(&rest, i));
             let (vh, vr) = self.volumes(i, c);
             let (vh0, vr0) = self.volumes(i, c0);
-            for (j, vol, vol0) in [(2 * i, vh, vh0), (2 * i + 1, vr, vr0)] {
+            let (rh, rr) = self.raw_volumes(i, c);
+            for (j, vol, raw, vol0) in [(2 * i, vh, rh, vh0), (2 * i + 1, vr, rr, vr0)] {
                 let s0 = self.rest_pressure[j] / self.bulk;
+                // Below the floor the pressure holds, and does work on the swept volume.
+                let (p, _, _) = self.chamber(j, y[CHAMBERS_AT + j], vol);
+                u += self.m.count(i) * p * (vol - raw);
                 u += self.m.count(i)
                     * (self.chamber(j, y[CHAMBERS_AT + j], vol).1 - self.chamber(j, s0, vol0).1);
             }
@@ -690,26 +705,37 @@ fn far_track_lifted_and_near_track_in_partial_contact() {
     check_state("far lifted, near partial, damped", &r, &nl, &y);
 }
 
-/// θ4 that drives the stick cylinder `depth` past the end of its stroke it sits nearest at
-/// rest (by bisection on the reference's length).
-fn stick_into_its_stop(r: &Reference, depth: f64) -> f64 {
-    let cyl = r.m.cylinder(1);
-    let c0 = r.length(&[0.0; NQ], 1);
-    let target = if cyl.c_max_m - c0 < c0 - cyl.c_min_m {
+/// The joint angle θ(i+3) that drives cylinder i `depth` past c_max (`beyond_max`) or
+/// below c_min, by bisection on the reference's length; None when that lies beyond ±0.8 rad.
+/// The first crossing from the pose is taken.
+fn into_stop(r: &Reference, i: usize, beyond_max: bool, depth: f64) -> Option<f64> {
+    let cyl = r.m.cylinder(i);
+    let target = if beyond_max {
         cyl.c_max_m + depth
     } else {
         cyl.c_min_m - depth
     };
     let at = |t: f64| {
         let mut q = [0.0; NQ];
-        q[4] = t;
-        r.length(&q, 1) - target
+        q[i + 3] = t;
+        r.length(&q, i) - target
     };
-    let (mut lo, mut hi) = (-0.5, 0.5);
-    assert!(
-        at(lo).signum() != at(hi).signum(),
-        "the stop lies within ±0.5 rad"
-    );
+    // Step out from the pose both ways (the length need not be monotonic over ±0.8 rad)
+    // to the first sign change.
+    let start = at(0.0).signum();
+    let (mut lo, mut hi) = (0.0, f64::NAN);
+    'search: for k in 1..=80 {
+        for dir in [1.0, -1.0] {
+            let t = dir * 0.01 * k as f64;
+            if at(t).signum() != start {
+                (lo, hi) = (t - dir * 0.01, t);
+                break 'search;
+            }
+        }
+    }
+    if hi.is_nan() {
+        return None;
+    }
     for _ in 0..80 {
         let mid = 0.5 * (lo + hi);
         if at(mid).signum() == at(lo).signum() {
@@ -718,43 +744,84 @@ fn stick_into_its_stop(r: &Reference, depth: f64) -> f64 {
             hi = mid;
         }
     }
-    0.5 * (lo + hi)
+    Some(0.5 * (lo + hi))
 }
 
 #[test]
-fn the_stick_cylinder_in_its_stroke_end_stop() {
+fn every_cylinder_into_each_stroke_end_it_can_reach() {
+    let (m, asm) = default_model();
+    let conservative_r = Reference::new(&m, &asm, conservative());
+    let damped_r = Reference::new(&m, &asm, NonlinearSettings::default());
+    let mut visited = Vec::new();
+    for i in 0..3 {
+        for beyond_max in [false, true] {
+            let Some(t) = into_stop(&conservative_r, i, beyond_max, 0.004) else {
+                continue;
+            };
+            let mut q = MOVING_Q;
+            q[i + 3] = t;
+            let end = if beyond_max { "c_max" } else { "c_min" };
+            for r in [&conservative_r, &damped_r] {
+                let nl = model_with(&m, &asm, &r.settings);
+                if nl.observe(&r.state(q, MOVING_V)).is_none() {
+                    continue; // the linkage cannot close there
+                }
+                let over = r.overtravel(i, r.length(&q, i));
+                assert!(
+                    (over.abs() - 0.004).abs() < 1e-3,
+                    "4 mm into the stop: {over}"
+                );
+                // Moving into the stop and out of it (with the dampers on, Hunt-Crossley).
+                for sign in [1.0, -1.0] {
+                    let mut v = MOVING_V;
+                    v[i + 3] *= sign;
+                    let label = format!(
+                        "cylinder {i} past {end}, dampers {}, rate {:+}",
+                        r.settings.dampers,
+                        v[i + 3]
+                    );
+                    check_state(&label, r, &nl, &r.state(q, v));
+                }
+                let o = nl.observe(&r.state(q, MOVING_V)).unwrap();
+                assert!(
+                    o.stop_forces_n[i] > 1e6,
+                    "the stop carries {} N",
+                    o.stop_forces_n[i]
+                );
+                visited.push((i, beyond_max));
+            }
+        }
+    }
+    println!("stops visited (cylinder, beyond c_max): {visited:?}");
+    assert!(
+        visited.iter().any(|v| v.1) && visited.iter().any(|v| !v.1),
+        "both ends"
+    );
+    assert!(visited.iter().any(|v| v.0 == 0), "the boom's two cylinders");
+}
+
+#[test]
+fn a_piston_driven_past_its_dead_volume_holds_the_volume_floor() {
     let (m, asm) = default_model();
     let r = Reference::new(&m, &asm, conservative());
     let nl = model_with(&m, &asm, &r.settings);
+    // The boom 1.2 dead-volume lengths past c_max: its rod chambers sit on the floor.
+    let cyl = r.m.cylinder(0);
+    let depth = 1.2 * cyl.dead_volume_rod_m3 / r.m.rod_area(0);
     let mut q = MOVING_Q;
-    q[4] = stick_into_its_stop(&r, 0.004);
-    let y = r.state(q, MOVING_V);
-    let over = r.overtravel(1, r.length(&q, 1));
-    assert!(
-        (over.abs() - 0.004).abs() < 1e-3,
-        "4 mm into the stop: {over}"
+    q[3] = into_stop(&r, 0, true, depth).expect("the boom reaches c_max");
+    let (_, rod) = r.volumes(0, r.length(&q, 0));
+    assert_eq!(
+        rod,
+        1e-3 * cyl.dead_volume_rod_m3,
+        "the rod volume is floored"
     );
-    check_state("stick in its stop", &r, &nl, &y);
-    let o = nl.observe(&y).unwrap();
-    assert!(
-        o.stop_forces_n[1] > 1e6,
-        "the stop carries {} N",
-        o.stop_forces_n[1]
+    check_state(
+        "boom rod on its volume floor",
+        &r,
+        &nl,
+        &r.state(q, MOVING_V),
     );
-    assert_eq!(o.stop_forces_n[0], 0.0);
-    // Moving into the stop and out of it, with its Hunt-Crossley damping.
-    let r = Reference::new(&m, &asm, NonlinearSettings::default());
-    let nl = model_with(&m, &asm, &r.settings);
-    for sign in [1.0, -1.0] {
-        let mut v = MOVING_V;
-        v[4] *= sign;
-        check_state(
-            &format!("stick in its stop, damped, θ̇4 {:+}", v[4]),
-            &r,
-            &nl,
-            &r.state(q, v),
-        );
-    }
 }
 
 #[test]
@@ -770,18 +837,31 @@ fn a_cavitating_chamber_and_an_open_relief_valve() {
     );
     let nl = model_with(&m, &asm, &r.settings);
     let mut y = r.state(MOVING_Q, MOVING_V);
-    // Boom rod: oil taken out until a void opens. Stick head: oil pushed in until its
-    // pressure is above the relief setting.
-    y[CHAMBERS_AT + 1] -= 0.05;
-    let (head, _) = r.volumes(1, r.length(&MOVING_Q, 1));
-    let set = m.cylinders.stick.relief_setting_pa();
-    y[CHAMBERS_AT + 2] = 1.2 * set / r.bulk + (head / r.rest_volume[2]).ln();
-    check_state("cavitating boom rod, stick head relieving", &r, &nl, &y);
-    let o = nl.observe(&y).unwrap();
-    assert!(o.cavitating[1] && !o.cavitating[0], "{:?}", o.cavitating);
-    assert!(
-        o.relief_flows_m3_s[2] > 0.0 && o.pressures_pa[2] > m.cylinders.stick.relief_setting_pa()
+    // Stick rod: oil taken out until a void opens. Boom rod (two cylinders) and stick
+    // head: oil pushed in until their pressures are 20 % above the relief setting.
+    y[CHAMBERS_AT + 3] -= 0.05;
+    for (i, j) in [(0, 1), (1, 2)] {
+        let (head, rod) = r.volumes(i, r.length(&MOVING_Q, i));
+        let vol = if j % 2 == 0 { head } else { rod };
+        let set = r.m.cylinder(i).relief_setting_pa();
+        y[CHAMBERS_AT + j] = 1.2 * set / r.bulk + (vol / r.rest_volume[j]).ln();
+    }
+    check_state(
+        "cavitating stick rod, boom rod and stick head relieving",
+        &r,
+        &nl,
+        &y,
     );
+    let o = nl.observe(&y).unwrap();
+    // (The bucket rod, expanded by θ5 at this state, cavitates too.)
+    assert!(
+        o.cavitating[3] && !o.cavitating[1] && !o.cavitating[2],
+        "{:?}",
+        o.cavitating
+    );
+    for j in [1, 2] {
+        assert!(o.relief_flows_m3_s[j] > 0.0, "chamber {j} relieves");
+    }
 }
 
 #[test]
@@ -798,4 +878,172 @@ fn a_slipping_shoe_carries_mu_times_its_reaction() {
         "the near shoe slips: stretch {stretch}, held {held}"
     );
     check_state("near shoe slipping", &r, &nl, &y);
+    // The far anchor 5 cm ahead: the far shoe slides the other way.
+    let mut y = r.state(MOVING_Q, MOVING_V);
+    y[ANCHORS_AT + 1] += 0.05;
+    let (stretch, held) = r.tangential(&y, 1);
+    assert!(
+        stretch < held && held < 0.0,
+        "the far shoe slips back: {stretch}, {held}"
+    );
+    check_state("far shoe slipping back", &r, &nl, &y);
+}
+
+/// q tilted by θ1 with z1 set so that shoe `i`'s centre line touches its ground.
+fn touching_at_centre(r: &Reference, theta1: f64, i: usize) -> [f64; NQ] {
+    let mut q = MOVING_Q;
+    q[2] = theta1;
+    q[1] = 0.0;
+    // The penetration falls one for one as z1 rises.
+    q[1] = r.penetration(&q, i, r.centre(i));
+    q
+}
+
+#[test]
+fn tilted_towards_the_far_track_it_bears_on_the_far_shoes_outer_half() {
+    let (m, asm) = default_model();
+    for settings in [conservative(), NonlinearSettings::default()] {
+        let r = Reference::new(&m, &asm, settings);
+        let nl = model_with(&m, &asm, &r.settings);
+        let q = touching_at_centre(&r, 0.002, 1);
+        let (lo, hi) = r.edges(1);
+        assert!(r.penetration(&q, 1, lo) > 0.0 && r.penetration(&q, 1, hi) < 0.0);
+        let (lo, hi) = r.edges(0);
+        assert!(
+            r.penetration(&q, 0, lo).max(r.penetration(&q, 0, hi)) < 0.0,
+            "near lifted"
+        );
+        check_state(
+            &format!("far partial, dampers {}", r.settings.dampers),
+            &r,
+            &nl,
+            &r.state(q, MOVING_V),
+        );
+    }
+}
+
+/// The angle by which the mass centre has passed the tipping line, about the edge [rad]
+/// (the reference's).
+fn beyond(r: &Reference, q: &[f64]) -> f64 {
+    let pose = r.m.pose(&chain_q(q));
+    let total: f64 = r.m.model.members.iter().map(|m| m.mass_kg).sum();
+    let cm: Vec<f64> = (0..2)
+        .map(|d| {
+            (0..5)
+                .map(|i| r.m.model.members[i].mass_kg * r.m.centre(&pose, i)[d])
+                .sum::<f64>()
+                / total
+        })
+        .collect();
+    let edge = r.l1_point(q, [r.a + 0.5 * r.w, -r.h]);
+    (cm[0] + q[0] - edge[0]).atan2(cm[1] - edge[1])
+}
+
+#[test]
+fn tipping_the_energy_margin_and_where_the_integration_ends() {
+    let (m, asm) = default_model();
+    let r = Reference::new(&m, &asm, conservative());
+    let nl = model_with(&m, &asm, &r.settings);
+    let weight = G * r.m.model.members.iter().map(|m| m.mass_kg).sum::<f64>();
+    close("weight", nl.weight_n(), weight, 1e-9 * weight);
+    // Tilted about the near edge (θ1 < 0) until the mass centre is `target` past the line.
+    let tilt_to = |target: f64| {
+        let (mut lo, mut hi) = (-1.2, 0.0);
+        let at = |t: f64| {
+            let mut q = [0.0; NQ];
+            q[2] = t;
+            beyond(&r, &q) - target
+        };
+        assert!(at(lo) > 0.0 && at(hi) < 0.0);
+        for _ in 0..80 {
+            let mid = 0.5 * (lo + hi);
+            if at(mid) > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    let lifted = |q: [f64; NQ]| q; // z1 = 0 at these tilts: the far shoe is high in the air
+    let mut states = vec![
+        ("rest", [0.0; NQ]),
+        ("moving", MOVING_Q),
+        (
+            "far lifted, centre inside",
+            touching_at_centre(&r, -0.03, 0),
+        ),
+        (
+            "0.08 rad past the line",
+            lifted([0.0, 0.0, tilt_to(0.08), 0.0, 0.0, 0.0]),
+        ),
+        (
+            "0.12 rad past the line",
+            lifted([0.0, 0.0, tilt_to(0.12), 0.0, 0.0, 0.0]),
+        ),
+    ];
+    // Past the line but pressed into the ground (far shoe in contact): not tipped.
+    let mut pressed = states[4].1;
+    pressed[1] = -3.0;
+    states.push(("past the line, far shoe in the ground", pressed));
+    for (label, q) in &states {
+        let y = r.state(*q, MOVING_V);
+        let (cm, edge) = nl.mass_centre_and_edge(&y).expect("evaluable");
+        let o = nl.observe(&y).expect("observable");
+        for d in 0..2 {
+            close(
+                &format!("{label}: mass centre"),
+                cm[d],
+                o.mass_centre[d],
+                1e-12,
+            );
+            close(&format!("{label}: edge"), edge[d], o.tipping_edge[d], 1e-12);
+        }
+        let far = r.reaction(q, &MOVING_V, 1);
+        let (lo, hi) = r.edges(1);
+        let deepest = r.penetration(q, 1, lo).max(r.penetration(q, 1, hi));
+        assert_eq!(o.far_lifted(), far <= 0.0, "{label}: far lifted");
+        close(
+            &format!("{label}: far lift"),
+            o.far_lift_m(),
+            (-deepest).max(0.0),
+            1e-12,
+        );
+        let past = beyond(&r, q);
+        assert_eq!(
+            o.tipped(),
+            far <= 0.0 && past >= 0.0,
+            "{label}: tipped ({past} rad past)"
+        );
+        // Housner: lifting the weight until the mass centre is over the edge, less T.
+        let (dx, dz) = (cm[0] - edge[0], cm[1] - edge[1]);
+        let margin = weight * (dx.hypot(dz) - dz) - r.kinetic(q, &MOVING_V);
+        close(
+            &format!("{label}: energy margin"),
+            o.energy_margin_to_tipping_j(weight),
+            margin,
+            1e-9 * weight,
+        );
+        let ends = q[2].abs() > 1.2 || (deepest < 0.0 && past > 0.1);
+        assert_eq!(nl.lies_over(&y), ends, "{label}: lies over");
+        println!(
+            "{label}: {past:.3} rad past the line, tipped {}, lies over {ends}",
+            o.tipped()
+        );
+    }
+    assert!(nl.lies_over(&r.state(states[4].1, [0.0; NQ])));
+    assert!(!nl.lies_over(&r.state(states[3].1, [0.0; NQ])));
+    // Past the largest tilt the integration ends, whichever way and wherever the far shoe.
+    for t in [-1.25, 1.25] {
+        let mut q = [0.0; NQ];
+        q[2] = t;
+        q[1] = -3.0;
+        assert!(nl.lies_over(&r.state(q, [0.0; NQ])), "tilt {t}");
+    }
+    let mut q = [0.0; NQ];
+    q[2] = 1.15;
+    assert!(
+        !nl.lies_over(&r.state(q, [0.0; NQ])),
+        "tilted 1.15 rad the other way"
+    );
 }

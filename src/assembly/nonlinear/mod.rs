@@ -90,13 +90,19 @@ pub struct CylinderLaw {
 }
 
 impl CylinderLaw {
+    /// Head chamber volume at length c, before the floor.
+    fn raw_head_volume<D: Scalar>(&self, c: D) -> D {
+        (c - self.c_min_m) * self.head_area_m2 + self.dead_head_m3
+    }
+    /// Rod chamber volume at length c, before the floor.
+    fn raw_rod_volume<D: Scalar>(&self, c: D) -> D {
+        (-c + self.c_max_m) * self.rod_area_m2 + self.dead_rod_m3
+    }
     fn head_volume<D: Scalar>(&self, c: D) -> D {
-        let v = (c - self.c_min_m) * self.head_area_m2 + self.dead_head_m3;
-        floor_volume(v, self.dead_head_m3)
+        floor_volume(self.raw_head_volume(c), self.dead_head_m3)
     }
     fn rod_volume<D: Scalar>(&self, c: D) -> D {
-        let v = (-c + self.c_max_m) * self.rod_area_m2 + self.dead_rod_m3;
-        floor_volume(v, self.dead_rod_m3)
+        floor_volume(self.raw_rod_volume(c), self.dead_rod_m3)
     }
 
     /// End-stop force per cylinder at length c and rate ċ [N], positive pushing.
@@ -730,16 +736,19 @@ impl NonlinearModel {
         let mut stops = [0.0; 3];
         for (i, cyl) in self.cylinders.iter().enumerate() {
             let c = lengths[i];
-            for (j, vol, vol0) in [
+            let rest = self.rest_lengths[i];
+            for (j, vol, raw, vol0) in [
                 (
                     2 * i,
                     cyl.head_volume(c),
-                    cyl.head_volume(self.rest_lengths[i]),
+                    cyl.raw_head_volume(c),
+                    cyl.head_volume(rest),
                 ),
                 (
                     2 * i + 1,
                     cyl.rod_volume(c),
-                    cyl.rod_volume(self.rest_lengths[i]),
+                    cyl.raw_rod_volume(c),
+                    cyl.rod_volume(rest),
                 ),
             ] {
                 let ch = &self.chambers[j];
@@ -748,7 +757,11 @@ impl NonlinearModel {
                 flows[j] = ch.relief_flow(pressures[j]);
                 let m = ch.rest_volume_m3 * s.exp();
                 cavitating[j] = ch.cavitation && vol >= m;
-                potential += cyl.count * (ch.energy(s, vol) - ch.energy(ch.rest_state(), vol0));
+                // Below the volume floor the pressure holds: its work on the volume swept
+                // beyond the floor is stored too (docs/model.md §10.3).
+                let beyond_floor = pressures[j] * (vol - raw);
+                potential += cyl.count
+                    * (ch.energy(s, vol) + beyond_floor - ch.energy(ch.rest_state(), vol0));
             }
             potential += cyl.stop_energy(c);
             stops[i] = cyl.count * cyl.stop_force(c, 0.0).abs();
