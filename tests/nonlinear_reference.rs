@@ -631,6 +631,16 @@ fn at_rest_the_machine_is_in_equilibrium_on_both_tracks() {
         );
     }
     check_state("at rest", &r, &nl, &y);
+    // The far ground's stiffness, which turns its reaction into a penetration for the
+    // lift-off interpolation, is k_o.
+    for shoe in &nl.shoes {
+        close(
+            "shoe stiffness",
+            shoe.stiffness_n_per_m(),
+            r.k_o,
+            1e-9 * r.k_o,
+        );
+    }
     let o = nl.observe(&y).unwrap();
     let (near, far) = r.m.static_reactions();
     close("near reaction at rest", o.near_track_n, near, 1e-9 * near);

@@ -95,6 +95,9 @@ fn lift_off_and_touch_down_are_placed_where_the_contact_function_crosses_zero() 
     close("near track max", s.near_track_max_n, near_max, 0.0);
     close("max tilt", s.max_tilt_rad, tilt_max, 0.0);
     assert!(!s.tipped && s.tipping_time_s.is_none());
+    // Every interval is listed: no note says otherwise; only the slew note is there.
+    assert_eq!(s.notes.len(), 1, "{:?}", s.notes);
+    assert!(s.notes[0].starts_with("slew (theta2)"));
     // No lift-off: the far track's minimum is its smallest reaction.
     let mut ind = NonlinearIndicators::new(setup(true));
     for k in 0..5 {
@@ -199,12 +202,12 @@ fn tipping_is_the_first_step_past_the_line_and_the_energy_margin_is_housners() {
 #[test]
 fn chamber_times_and_volumes_are_trapezoids_over_the_steps() {
     let mut ind = NonlinearIndicators::new(setup(true));
-    // Steps at 0, 1, 2, 3 s. Chamber 1 cavitates at steps 1 and 2 (time: ½ + 1 + ½ = 2 s);
-    // chamber 4's relief flow is 2t m³/s (volume ∫0..3 = 9 m³, exact for a trapezoid);
-    // the stick's stop carries 1, 3, 0, 0 MN (contact 1 + ½ = 1.5 s).
+    // Steps at 0, 0.5, 1, 1.5 s. Chamber 1 cavitates at steps 1 and 2 (time: ¼ + ½ + ¼ =
+    // 1 s); chamber 4's relief flow is 2t m³/s (volume ∫0..1.5 = 2.25 m³, exact for a
+    // trapezoid); the stick's stop carries 1, 3, 0, 0 MN (contact ½ + ¼ = 0.75 s).
     let stick = [1e6, 3e6, 0.0, 0.0];
     for (k, stick) in stick.into_iter().enumerate() {
-        let t = k as f64;
+        let t = 0.5 * k as f64;
         let mut o = observation(0.001);
         o.cavitating[1] = k == 1 || k == 2;
         o.relief_flows_m3_s[4] = 2.0 * t;
@@ -217,7 +220,7 @@ fn chamber_times_and_volumes_are_trapezoids_over_the_steps() {
     let s = finish(ind);
     for (j, c) in s.chambers.iter().enumerate() {
         let p: Vec<f64> = (0..4)
-            .map(|k| 1e6 * (j as f64 + 1.0) * (1.0 + 0.3 * (k as f64 + j as f64).sin()))
+            .map(|k| 1e6 * (j as f64 + 1.0) * (1.0 + 0.3 * (0.5 * k as f64 + j as f64).sin()))
             .collect();
         close(
             "min pressure",
@@ -237,13 +240,13 @@ fn chamber_times_and_volumes_are_trapezoids_over_the_steps() {
         close(
             "cavitation time",
             c.cavitation_s,
-            if j == 1 { 2.0 } else { 0.0 },
+            if j == 1 { 1.0 } else { 0.0 },
             1e-12,
         );
         close(
             "relief volume",
             c.relief_volume_m3,
-            if j == 4 { 9.0 } else { 0.0 },
+            if j == 4 { 2.25 } else { 0.0 },
             1e-12,
         );
     }
@@ -252,7 +255,7 @@ fn chamber_times_and_volumes_are_trapezoids_over_the_steps() {
         .iter()
         .map(|e| (e.contact_s, e.max_force_n))
         .collect();
-    assert_eq!(stops, vec![(0.0, 0.0), (1.5, 3e6), (0.0, 0.0)]);
+    assert_eq!(stops, vec![(0.0, 0.0), (0.75, 3e6), (0.0, 0.0)]);
     assert_eq!(s.end_stops[1].name, "stick");
 }
 
@@ -295,4 +298,19 @@ fn differences_are_relative_to_the_reference_peak_with_a_floor() {
     assert_eq!(c["theta3"], 0.0);
     close("worst crosscheck", s.crosscheck.max_rel_diff, 0.5, 1e-15);
     assert!(s.crosscheck.note.contains("rtol = 1e-6") && s.crosscheck.note.contains("1e-8"));
+}
+
+#[test]
+fn a_coordinate_whose_reference_is_zero_throughout_reports_its_absolute_difference() {
+    // Every reference zero: no peak to scale by and no floor; the difference is reported
+    // as it is (not 0/0).
+    let mut ind = NonlinearIndicators::new(setup(true));
+    for k in 0..3 {
+        let a = [0.5 * k as f64, 0.0, 0.0, 0.0];
+        ind.on_sample(&a, &[0.0; 4], Some(&[0.0; 4]));
+    }
+    let s = finish(ind);
+    assert_eq!(s.vs_linear.coordinates["theta0"], 1.0);
+    assert_eq!(s.vs_linear.coordinates["theta1"], 0.0);
+    assert_eq!(s.crosscheck.max_rel_diff, 1.0);
 }
