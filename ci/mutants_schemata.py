@@ -182,6 +182,9 @@ def main():
                     help="skip pass 1: the slow binaries for every mutant missed or not yet tested")
     ap.add_argument("--retest-missed", action="store_true",
                     help="test the mutants missed earlier again (after new tests were built)")
+    ap.add_argument("--keep-deferred", action="store_true",
+                    help="with --retest-missed: a mutant the slow binaries already missed is not run "
+                         "through them again (when they have not changed)")
     ap.add_argument("--record-only", action="store_true",
                     help="with --skip-build: record the unviable and not switchable mutants, test nothing")
     ap.add_argument("--summary", action="store_true",
@@ -352,7 +355,11 @@ def main():
         for f in cf.as_completed(futs):
             m = futs[f]
             outcome, by, secs = f.result()
+            before = results.get(m["name"], {})
             results[m["name"]] = {"outcome": outcome, "by": by, "seconds": round(secs, 1), "file": m["file"]}
+            if outcome == "missed" and before.get("deferred_done") and args.keep_deferred:
+                # Missed again by the fast binaries: the slow ones' verdict stands.
+                results[m["name"]].update(deferred_done=True)
             done += 1
             if outcome == "missed" or done % 25 == 0:
                 print(f"[{done}/{len(todo)}] {outcome}: {m['name']}", flush=True)
