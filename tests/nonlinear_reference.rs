@@ -506,9 +506,14 @@ fn check_state(label: &str, r: &Reference, nl: &NonlinearModel, y: &[f64]) -> f6
             n,
             1e-9 * weight,
         );
-        // The anchors relax at the excess stretch over the relaxation time.
+        // The anchors relax at the excess stretch over the relaxation time; without
+        // friction they stay where they are.
         let (stretch, held) = r.tangential(y, i);
-        let rate = (stretch - held) / nl.friction_relaxation_s;
+        let rate = if r.settings.friction_coefficient > 0.0 {
+            (stretch - held) / nl.friction_relaxation_s
+        } else {
+            0.0
+        };
         close(
             &format!("{label}: {side} anchor rate"),
             dy[ANCHORS_AT + i],
@@ -665,6 +670,21 @@ fn a_moving_machine_follows_lagranges_equations() {
     // The same with every damper and relief on: piston friction, ground damping, the stops'
     // damping enter as forces.
     let undamped = accelerations(&nl, &y);
+    // Without friction: no tangential force, and the anchors do not move.
+    let frictionless = Reference::new(
+        &m,
+        &asm,
+        NonlinearSettings {
+            friction_coefficient: 0.0,
+            ..conservative()
+        },
+    );
+    check_state(
+        "moving, no friction",
+        &frictionless,
+        &model_with(&m, &asm, &frictionless.settings),
+        &y,
+    );
     let r = Reference::new(&m, &asm, NonlinearSettings::default());
     let nl = model_with(&m, &asm, &r.settings);
     check_state("moving, damped", &r, &nl, &y);
