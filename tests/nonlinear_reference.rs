@@ -1077,3 +1077,29 @@ fn tipping_the_energy_margin_and_where_the_integration_ends() {
         "tilted 1.15 rad the other way"
     );
 }
+
+#[test]
+fn a_moment_arm_cylinder_in_the_nonlinear_model() {
+    use excavator_dyn::model::excavator::Attachment;
+    let (base, asm) = default_model();
+    let r0 = Reference::new(&base, &asm, conservative());
+    // The stick cylinder as a moment arm of 0.9 times its transmission at the pose.
+    let mut model = base.clone();
+    model.cylinders.stick.attachment = Attachment::MomentArm {
+        moment_arm_m: -0.9 * r0.m.transmission(1),
+        length_m: r0.m.length(1, &[0.0; 6]),
+    };
+    let (_, asm) = excavator_dyn::assembly::excavator::assemble(&model, "/model")
+        .expect("the moment-arm machine assembles");
+    for settings in [conservative(), NonlinearSettings::default()] {
+        let r = Reference::new(&model, &asm, settings);
+        let nl = model_with(&model, &asm, &r.settings);
+        let y = r.stretched(r.state(MOVING_Q, MOVING_V), 0.5);
+        check_state(
+            &format!("moment-arm stick, dampers {}", r.settings.dampers),
+            &r,
+            &nl,
+            &y,
+        );
+    }
+}
