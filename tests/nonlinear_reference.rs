@@ -246,6 +246,29 @@ impl<'a> Reference<'a> {
         (stretch, stretch.clamp(-cap, cap))
     }
 
+    fn weight(&self) -> f64 {
+        G * self.m.model.members.iter().map(|m| m.mass_kg).sum::<f64>()
+    }
+
+    /// The combined mass centre, global (X, Z).
+    fn mass_centre(&self, q: &[f64]) -> [f64; 2] {
+        let pose = self.m.pose(&chain_q(q));
+        let members = &self.m.model.members;
+        let total: f64 = members.iter().map(|m| m.mass_kg).sum();
+        let at = |d: usize| {
+            (0..5)
+                .map(|i| members[i].mass_kg * self.m.centre(&pose, i)[d])
+                .sum::<f64>()
+                / total
+        };
+        [at(0) + q[0], at(1)]
+    }
+
+    /// The tipping line: the near track's outer edge, global (X, Z).
+    fn tipping_edge(&self, q: &[f64]) -> [f64; 2] {
+        self.l1_point(q, [self.a + 0.5 * self.w, -self.h])
+    }
+
     fn length(&self, q: &[f64], i: usize) -> f64 {
         self.m.length(i, &chain_q(q))
     }
@@ -465,7 +488,7 @@ fn check_state(label: &str, r: &Reference, nl: &NonlinearModel, y: &[f64]) -> f6
     let (mass, forces) = r.lagrange(y);
     let acc = DVector::from_column_slice(&dy[NQ..2 * NQ]);
     let inertia = &mass * &acc;
-    let weight = G * r.m.model.members.iter().map(|m| m.mass_kg).sum::<f64>();
+    let weight = r.weight();
     let mut worst: f64 = 0.0;
     for k in 0..NQ {
         // A weight on a 1 m lever is the floor of the scale: the forces of a state close to
@@ -574,31 +597,18 @@ fn check_state(label: &str, r: &Reference, nl: &NonlinearModel, y: &[f64]) -> f6
             1e-6 * stop + 1e-6,
         );
     }
-    let edge = r.l1_point(q, [r.a + 0.5 * r.w, -r.h]);
-    close(
-        &format!("{label}: tipping edge X"),
-        o.tipping_edge[0],
-        edge[0],
-        1e-12,
-    );
-    close(
-        &format!("{label}: tipping edge Z"),
-        o.tipping_edge[1],
-        edge[1],
-        1e-12,
-    );
-    let pose = r.m.pose(&chain_q(q));
-    let total: f64 = r.m.model.members.iter().map(|m| m.mass_kg).sum();
+    let (edge, cm) = (r.tipping_edge(q), r.mass_centre(q));
     for (d, name) in ["X", "Z"].iter().enumerate() {
-        let cm = (0..5)
-            .map(|i| r.m.model.members[i].mass_kg * r.m.centre(&pose, i)[d])
-            .sum::<f64>()
-            / total
-            + if d == 0 { q[0] } else { 0.0 };
+        close(
+            &format!("{label}: tipping edge {name}"),
+            o.tipping_edge[d],
+            edge[d],
+            1e-12,
+        );
         close(
             &format!("{label}: mass centre {name}"),
             o.mass_centre[d],
-            cm,
+            cm[d],
             1e-12,
         );
     }
@@ -766,15 +776,7 @@ fn into_stop(r: &Reference, i: usize, beyond_max: bool, depth: f64) -> Option<f6
     if hi.is_nan() {
         return None;
     }
-    for _ in 0..80 {
-        let mid = 0.5 * (lo + hi);
-        if at(mid).signum() == at(lo).signum() {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    Some(0.5 * (lo + hi))
+    Some(bisect(lo, hi, at))
 }
 
 #[test]
@@ -955,18 +957,23 @@ fn tilted_towards_the_far_track_it_bears_on_the_far_shoes_outer_half() {
 /// The angle by which the mass centre has passed the tipping line, about the edge [rad]
 /// (the reference's).
 fn beyond(r: &Reference, q: &[f64]) -> f64 {
-    let pose = r.m.pose(&chain_q(q));
-    let total: f64 = r.m.model.members.iter().map(|m| m.mass_kg).sum();
-    let cm: Vec<f64> = (0..2)
-        .map(|d| {
-            (0..5)
-                .map(|i| r.m.model.members[i].mass_kg * r.m.centre(&pose, i)[d])
-                .sum::<f64>()
-                / total
-        })
-        .collect();
-    let edge = r.l1_point(q, [r.a + 0.5 * r.w, -r.h]);
-    (cm[0] + q[0] - edge[0]).atan2(cm[1] - edge[1])
+    let (cm, edge) = (r.mass_centre(q), r.tipping_edge(q));
+    (cm[0] - edge[0]).atan2(cm[1] - edge[1])
+}
+
+/// The root of f between lo and hi, where f changes sign, by bisection.
+fn bisect(mut lo: f64, mut hi: f64, f: impl Fn(f64) -> f64) -> f64 {
+    let low = f(lo).signum();
+    assert!(f(hi).signum() != low, "f changes sign in [{lo}, {hi}]");
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid).signum() == low {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 #[test]
@@ -974,28 +981,17 @@ fn tipping_the_energy_margin_and_where_the_integration_ends() {
     let (m, asm) = default_model();
     let r = Reference::new(&m, &asm, conservative());
     let nl = model_with(&m, &asm, &r.settings);
-    let weight = G * r.m.model.members.iter().map(|m| m.mass_kg).sum::<f64>();
+    let weight = r.weight();
     close("weight", nl.weight_n(), weight, 1e-9 * weight);
     // Tilted about the near edge (θ1 < 0) until the mass centre is `target` past the line.
     let tilt_to = |target: f64| {
-        let (mut lo, mut hi) = (-1.2, 0.0);
-        let at = |t: f64| {
+        bisect(-1.2, 0.0, |t| {
             let mut q = [0.0; NQ];
             q[2] = t;
             beyond(&r, &q) - target
-        };
-        assert!(at(lo) > 0.0 && at(hi) < 0.0);
-        for _ in 0..80 {
-            let mid = 0.5 * (lo + hi);
-            if at(mid) > 0.0 {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        0.5 * (lo + hi)
+        })
     };
-    let lifted = |q: [f64; NQ]| q; // z1 = 0 at these tilts: the far shoe is high in the air
+    // z1 = 0 at the tilts past the line: the far shoe is high in the air.
     let mut states = vec![
         ("rest", [0.0; NQ]),
         ("moving", MOVING_Q),
@@ -1005,11 +1001,11 @@ fn tipping_the_energy_margin_and_where_the_integration_ends() {
         ),
         (
             "0.08 rad past the line",
-            lifted([0.0, 0.0, tilt_to(0.08), 0.0, 0.0, 0.0]),
+            [0.0, 0.0, tilt_to(0.08), 0.0, 0.0, 0.0],
         ),
         (
             "0.12 rad past the line",
-            lifted([0.0, 0.0, tilt_to(0.12), 0.0, 0.0, 0.0]),
+            [0.0, 0.0, tilt_to(0.12), 0.0, 0.0, 0.0],
         ),
     ];
     // Past the line but pressed into the ground (far shoe in contact): not tipped.
