@@ -134,6 +134,11 @@ static ASSETS: &[Asset] = &[
         Caching::Revalidate
     ),
     asset!(
+        "batch.js",
+        "text/javascript; charset=utf-8",
+        Caching::Revalidate
+    ),
+    asset!(
         "decimation.js",
         "text/javascript; charset=utf-8",
         Caching::Revalidate

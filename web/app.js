@@ -67,8 +67,10 @@ async function streamRun(run, signal, onAccepted) {
   hook.parser = "worker";
   await streamRunInWorker("/v1/runs", run.request, signal, {
     accepted: onAccepted,
+    bytes(bytes) {
+      run.lines.push(bytes);
+    },
     event(line, ev) {
-      run.lines.push(line);
       run.handle(ev);
       if (ev.event === "system" && ev.oil) state.lastOil = { ...ev.oil };
       tablesDirty = true;

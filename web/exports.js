@@ -23,7 +23,7 @@ const fileLabel = (runs) =>
 /** The runs an export holds: every run shown. */
 const exported = () => shownRuns().filter((r) => r.lines.length);
 
-/** The streams as received, one run after the other (a Blob: sample batches are bytes). */
+/** The streams as received, one run after the other (a Blob of the bytes the worker passed on). */
 export function ndjsonBlob(runs) {
   const parts = [];
   for (const r of runs) for (const l of r.lines) parts.push(typeof l === "string" ? `${l}\n` : l);

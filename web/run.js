@@ -165,7 +165,7 @@ export class Run {
     this.id = ++runCounter;
     this.label = label;
     this.request = request;
-    this.lines = []; // the stream as received: event lines (strings) and sample batches (UTF-8 bytes, newline-terminated)
+    this.lines = []; // the stream as received: its bytes, in the pieces the worker passed them on (exports.js joins them)
     this.state = "running";
     this.coordinates = [];
     this.units = [];
@@ -294,7 +294,6 @@ export class Run {
       // No nonlinear model: its columns stay empty (a missing entry reads as none).
       this.nonlinearRows.pushAbsent(n);
     }
-    this.lines.push(b.bytes);
   }
 
   /** The unit of a coordinate and its display conversion (m -> mm, rad -> °). */

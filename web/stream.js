@@ -32,8 +32,9 @@ export async function streamNdjson(path, body, signal, on) {
 
 /**
  * Stream a run in the Web Worker (worker.js): the worker fetches and parses, the page
- * gets `on.event(line, ev)` for each non-sample event and `on.samples(batch)` for
- * columns of samples. Cancel (the signal) aborts the worker's fetch and rejects at once.
+ * gets `on.event(line, ev)` for each non-sample event, `on.samples(batch)` for
+ * columns of samples and `on.bytes(bytes)` for the stream's bytes, in order. Cancel (the
+ * signal) aborts the worker's fetch and rejects at once.
  */
 export function streamRunInWorker(path, body, signal, on) {
   return new Promise((resolve, reject) => {
@@ -52,6 +53,7 @@ export function streamRunInWorker(path, body, signal, on) {
     worker.onmessage = (e) => {
       const m = e.data;
       try {
+        if (m.bytes) on.bytes?.(m.bytes);
         if (m.type === "accepted") on.accepted?.();
         else if (m.type === "event") on.event(m.line, m.event);
         else if (m.type === "samples") on.samples(m);

@@ -32,6 +32,7 @@ import {
 import { Decimation, Columns, Decimator, transferables, drawable } from "../../web/decimation.js";
 import { chainOf, drawing, peaks } from "../../web/kinematics.js";
 import { Column, Rows, Run, valueAt } from "../../web/run.js";
+import { BATCH_MAX, SampleBatch, StreamReader } from "../../web/batch.js";
 import { FIELDS, OIL } from "../../web/fields.js";
 
 test("JSON pointers follow RFC 6901 escaping", () => {
@@ -530,7 +531,7 @@ test("a run's samples: batches appended as columns read as the samples one by on
   for (const [k0, n] of [[0, 4096], [4096, 904]]) {
     const b = batchOf(k0, n, w, { direct: true, nonlinearUntil: 2500 });
     for (let j = 0; j < n; j++) single.handle(sampleEvent(b, j));
-    batched.samples({ ...b, bytes: new Uint8Array(1) });
+    batched.samples(b);
     // The page transfers the batch to the decimation worker next: its buffers are detached.
     structuredClone(b, { transfer: ["t", "exact", "direct", "far", "near", "nl"].map((k) => b[k].buffer) });
     assert.equal(b.t.length, 0, "the batch's buffers moved");
@@ -555,7 +556,6 @@ test("a run's samples: batches appended as columns read as the samples one by on
   assert.equal(batched.series("reaction:nl-far")[2499], 3 * 2499 * 1e-3);
   assert.equal(batched.series("reaction:nl-far")[2500], null);
   assert.deepEqual(batched.series("exact:theta3"), single.series("exact:theta3"));
-  assert.equal(batched.lines.length, 2, "a batch's bytes kept by reference, one entry a batch");
   // The CSV export of the run (as exports.js gives it): values in order, empty cells where none.
   const csv = (r) =>
     samplesCsv({ label: r.label, coordinates: r.coordinates, units: r.units, t: r.t, exact: r.exactRows.toArray(), direct: r.directRows.toArray(), nonlinear: r.nonlinearRows.toArray(), far: r.far, near: r.near, nlFar: r.nlFar, nlNear: r.nlNear, nlLift: r.nlLift });
@@ -568,7 +568,7 @@ test("a run's samples: batches appended as columns read as the samples one by on
   // Without a nonlinear model its columns stay empty.
   const linear = new Run("l", {});
   linear.handle({ ...head, nonlinear: undefined });
-  linear.samples({ ...batchOf(0, 100, w), bytes: new Uint8Array(1) });
+  linear.samples(batchOf(0, 100, w));
   assert.equal(linear.t.length, 100);
   assert.equal(linear.nlX1.length, 0);
   assert.equal(linear.nonlinearRows.row(5), null);
@@ -596,4 +596,112 @@ test("the machine's exaggeration peaks: every row read once, in any number of ca
   const head = peaks({ under: 0, arm: 0 }, data, width, 0, 10, at, c);
   assert.ok(head.under < once.under || head.arm < once.arm, "the first rows only: smaller peaks");
   assert.deepEqual(peaks({ under: 7, arm: 0 }, data, width, 5, 5, at, c), { under: 7, arm: 0 }, "no rows: the peaks kept");
+});
+
+/** A deterministic generator in [0, 1) (tests must not depend on Math.random's draws). */
+function lcg(seed) {
+  let x = seed >>> 0;
+  return () => ((x = (Math.imul(x, 1664525) + 1013904223) >>> 0) / 2 ** 32);
+}
+
+/** NDJSON as the service writes it: events, then samples of every shape the reader meets. */
+function ndjsonOf(n, w, random) {
+  const edge = [0, -0, 5e-324, -2.2250738585072014e-308, 1.7976931348623157e308, 1e-300, 123456789012345680000, 0.1, -1.0368328802287241e-6];
+  const value = () => (random() < 0.1 ? edge[Math.floor(random() * edge.length)] : (random() - 0.5) * 10 ** Math.floor(random() * 40 - 20));
+  const vec = (m) => Array.from({ length: m }, value);
+  const lines = [
+    JSON.stringify({ event: "run", coordinates: Array.from({ length: w }, (_, i) => `θ${i}`), samples: n }),
+    JSON.stringify({ event: "system", units: ["m", "rad"], oil: { temperature_c: 80, note: "°C, ‰, 油" } }),
+  ];
+  for (let k = 0; k < n; k++) {
+    const ev = { event: "sample", t: k * 5e-4, exact: vec(w) };
+    if (random() < 0.7) ev.direct = vec(w);
+    const r = random();
+    if (r < 0.6) ev.far_track_n = value();
+    else if (r < 0.7) ev.far_track_n = null;
+    if (random() < 0.8) ev.near_track_n = value();
+    if (random() < 0.5) ev.nonlinear = { q: vec(w), x1_m: value(), near_track_n: value(), far_track_n: value(), far_track_lift_m: value(), chamber_pressures_pa: vec(Math.floor(random() * 7)) };
+    let line = JSON.stringify(ev);
+    const odd = random();
+    if (odd < 0.01) line = line.replace('"exact"', '"extra":1,"exact"'); // a key the reader does not know
+    else if (odd < 0.02) line = JSON.stringify({ exact: ev.exact, event: "sample", t: ev.t }); // another order
+    else if (odd < 0.03) line = line.replace("{", "{ "); // whitespace
+    lines.push(line);
+    if (k === Math.floor(n / 2)) lines.push(JSON.stringify({ event: "progress", stage: "solution", fraction: 0.5 }), "");
+  }
+  lines.push(JSON.stringify({ event: "summary", samples: n }));
+  return lines.map((l, i) => (i % 5 === 3 ? `${l}\r\n` : `${l}\n`)).join("");
+}
+
+test("the stream reader's columns are JSON.parse's, in any chunking, and its bytes are the stream's", () => {
+  const w = 6;
+  const n = 2 * BATCH_MAX + 777;
+  const random = lcg(2018);
+  const text = ndjsonOf(n, w, random);
+  const bytes = new TextEncoder().encode(text);
+  // The reference: every sample line parsed by JSON.parse into one batch's columns.
+  const lines = text.split("\n").map((l) => l.replace(/\r$/, "")).filter((l) => l.trim() !== "");
+  const events = lines.map((l) => JSON.parse(l));
+  const samples = events.filter((e) => e.event === "sample");
+  for (const chunkSize of [5, 97, 4096, 65536, bytes.length]) {
+    const got = [];
+    const reader = new StreamReader((m) => got.push(m), 50);
+    let now = 0;
+    for (let at = 0; at < bytes.length; at += chunkSize) reader.push(bytes.slice(at, at + chunkSize), (now += 0.01));
+    const rest = reader.end();
+    // Bytes: every message's, then the rest, in order, are the stream exactly.
+    const all = [...got.map((m) => m.bytes).filter(Boolean), ...(rest ? [rest] : [])];
+    assert.deepEqual(Buffer.concat(all), Buffer.from(bytes), `bytes, chunks of ${chunkSize}`);
+    // Events in order, with their lines; samples before an event came before it.
+    const kinds = got.map((m) => (m.type === "event" ? m.event.event : "samples"));
+    assert.deepEqual(kinds.filter((k) => k !== "samples"), ["run", "system", "progress", "summary"]);
+    const before = (name) => got.slice(0, kinds.indexOf(name)).reduce((s, m) => s + (m.type === "samples" ? m.n : 0), 0);
+    assert.equal(before("progress"), Math.floor(n / 2) + 1);
+    assert.equal(before("summary"), n);
+    assert.equal(got.find((m) => m.type === "event" && m.event.event === "system").line, lines[1], "an event's line as sent (non-ASCII included)");
+    // Columns: value for value (Object.is: −0 and NaN count) as JSON.parse gives them.
+    const batches = got.filter((m) => m.type === "samples");
+    assert.ok(batches.every((m) => m.n <= BATCH_MAX && m.n > 0));
+    let k = 0;
+    for (const m of batches) {
+      const ref = new SampleBatch();
+      for (let j = 0; j < m.n; j++) ref.pushEvent(samples[k + j]);
+      const want = ref.take();
+      for (const c of ["t", "exact", "direct", "far", "near", "nl"]) {
+        const a = m[c] ?? new Float64Array(want[c]?.length ?? 0).fill(NaN);
+        const b = want[c] ?? new Float64Array(a.length).fill(NaN);
+        assert.equal(a.length, b.length, `${c} of the batch at ${k}, chunks of ${chunkSize}`);
+        for (let i = 0; i < a.length; i++) if (!Object.is(a[i], b[i])) assert.fail(`${c}[${i}] of the batch at sample ${k}: ${a[i]} ≠ ${b[i]} (chunks of ${chunkSize})`);
+      }
+      k += m.n;
+    }
+    assert.equal(k, n);
+    // The reader read the samples itself, JSON.parse only the events and the odd lines.
+    assert.equal(reader.scanned + reader.parsed, lines.length);
+    assert.ok(reader.parsed < 0.05 * lines.length && reader.parsed > 4, `parsed ${reader.parsed} of ${lines.length}`);
+  }
+});
+
+test("the stream reader batches by time and size, and refuses a line that is not JSON", () => {
+  const line = (k) => `${JSON.stringify({ event: "sample", t: k, exact: [k, 2 * k] })}\n`;
+  const got = [];
+  const reader = new StreamReader((m) => got.push(m), 50);
+  const enc = new TextEncoder();
+  reader.push(enc.encode(line(0) + line(1)), 0);
+  reader.push(enc.encode(line(2)), 10);
+  assert.equal(got.length, 0, "within 50 ms: nothing yet");
+  reader.push(enc.encode(line(3)), 60);
+  assert.deepEqual(got.map((m) => m.n), [4], "50 ms after the last: the batch so far");
+  assert.deepEqual([...got[0].exact], [0, 0, 1, 2, 2, 4, 3, 6]);
+  assert.equal(got[0].direct, null, "no sample with a direct solution: no column");
+  reader.push(enc.encode(Array.from({ length: BATCH_MAX + 3 }, (_, k) => line(k)).join("")), 61);
+  assert.deepEqual(got.map((m) => m.n), [4, BATCH_MAX], "a full batch goes at once");
+  assert.equal(reader.end(), null, "every byte went with a message");
+  assert.deepEqual(got.map((m) => m.n), [4, BATCH_MAX, 3]);
+  const bad = new StreamReader(() => {});
+  assert.throws(() => bad.push(enc.encode('{"event":"sample","t":1,"exact":[1]}\n{"event":\n'), 0), /not JSON: \{"event":/);
+  const malformed = new StreamReader(() => {});
+  assert.throws(() => malformed.push(enc.encode(`${line(0)}{"event":"sample","t":1.2.3,"exact":[1,2]}\n`), 0), /not JSON/);
+  const trailing = new StreamReader(() => {});
+  assert.throws(() => trailing.push(enc.encode(`${line(0)}{"event":"sample","t":1,"exact":[1,2]}x\n`), 0), /not JSON/);
 });
