@@ -13,14 +13,16 @@
 //                                            TRACE=1 traces every run and reports the
 //                                            main thread's tasks by their CPU time too,
 //                                            which a loaded machine does not stretch as
-//                                            it stretches wall time (tracing adds a little);
+//                                            it stretches wall time (tracing adds a little),
+//                                            and TRACE_DIR=dir keeps each run's trace there
+//                                            (trace-N.json, for chrome://tracing);
 //                                            WEB_DIR=web serves the page's files from that
 //                                            directory instead of the binary's, to measure
 //                                            an edit without a rebuild)
 
 import { spawn } from "node:child_process";
 import { loadavg } from "node:os";
-import { readFileSync } from "node:fs";
+import { readFileSync, writeFileSync } from "node:fs";
 import { dirname, extname, join, resolve } from "node:path";
 import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
@@ -124,7 +126,9 @@ try {
     await page.click("#run");
     await page.waitForFunction(() => window.__excavator.state === "done", null, { timeout: 300_000 });
     await page.waitForTimeout(200); // the long tasks of the last frames are reported after them
-    const traced = process.env.TRACE ? mainTasks(await browser.stopTracing()) : null;
+    const trace = process.env.TRACE ? await browser.stopTracing() : null;
+    if (trace && process.env.TRACE_DIR) writeFileSync(join(process.env.TRACE_DIR, `trace-${run}.json`), trace);
+    const traced = trace ? mainTasks(trace) : null;
     const r = await page.evaluate(() => {
       clearInterval(window.__probe);
       return {
