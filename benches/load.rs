@@ -1,10 +1,13 @@
 //! Load against the release server process on loopback: the default machine's run request
-//! from 2, 32 and 256 connections (closed loop, keep-alive), two run slots. Per level:
+//! from 2, 32 and 256 connections (closed loop, keep-alive), two run slots and a wait
+//! queue of 256 places (`LOAD_QUEUE`; 0: no queue, every request beyond the two slots gets
+//! 503 at once). Per level:
 //! accepted runs per second, p50/p99 of the accepted runs (request sent to the last byte
 //! of the stream), p99 of the 503 refusals. wrk cannot split latency by status; this can.
 //!
 //!   cargo bench --bench load                      # 15 s per level
-//!   LOAD_SECONDS=30 LOAD_LEVELS=2,32,256 cargo bench --bench load
+//!   LOAD_SECONDS=30 LOAD_LEVELS=2,32,256,1024 cargo bench --bench load
+//!   LOAD_QUEUE=0 cargo bench --bench load          # no queue: 503 at once
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
@@ -93,6 +96,7 @@ fn main() {
         .split(',')
         .filter_map(|s| s.trim().parse().ok())
         .collect();
+    let queue = std::env::var("LOAD_QUEUE").unwrap_or_else(|_| "256".into());
     let body = String::from_utf8(
         Command::new(BIN)
             .arg("example")
@@ -108,6 +112,8 @@ fn main() {
             "127.0.0.1:0",
             "--max-concurrent-runs",
             "2",
+            "--max-queued-runs",
+            &queue,
             "--log-format",
             "json",
         ])
@@ -135,6 +141,7 @@ fn main() {
         .build()
         .unwrap();
     rt.block_on(level(&url, &body, 2, 3.0)); // warm-up
+    println!("two run slots, {queue} places in the wait queue");
     println!(
         "| connections | accepted runs/s | accepted p50 / p99 [ms] | 503/s | 503 p50 / p99 [ms] | other, errors |"
     );

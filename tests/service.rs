@@ -794,6 +794,147 @@ async fn a_busy_server_refuses_with_503_and_retry_after() {
     );
 }
 
+impl Server {
+    /// POST a run in a task of its own: its status, when its body ended, and the body.
+    fn spawn_run(&self, body: Value) -> tokio::task::JoinHandle<(StatusCode, Instant, String)> {
+        let request = self
+            .client
+            .post(self.url("/v1/runs"))
+            .header(CONTENT_TYPE, "application/json")
+            .body(body.to_string());
+        tokio::spawn(async move {
+            let r = request.send().await.expect("request sent");
+            let status = r.status();
+            let text = r.text().await.expect("body");
+            (status, Instant::now(), text)
+        })
+    }
+
+    /// Wait until the metric `name` reads `value`.
+    async fn metric_becomes(&self, name: &str, value: f64) {
+        let until = Instant::now() + Duration::from_secs(10);
+        while self.metric(name).await != value {
+            assert!(Instant::now() < until, "{name} did not become {value}");
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+}
+
+#[tokio::test]
+async fn a_full_server_queues_runs_in_arrival_order_and_refuses_beyond_the_queue() {
+    let s = start(Config {
+        max_concurrent_runs: 1,
+        max_queued_runs: 2,
+        max_queue_wait: Duration::from_secs(60),
+        ..Config::default()
+    })
+    .await;
+    // Held open and not read: the computation waits on the full channel, permit in hand.
+    let mut first = s.post("/v1/runs", &long_run(), None).await;
+    assert!(first.chunk().await.unwrap().is_some());
+    let a = s.spawn_run(two_dof(2.0, 0.01, "bdf"));
+    s.metric_becomes("excavator_dyn_runs_queued", 1.0).await;
+    let b = s.spawn_run(two_dof(3.0, 0.01, "bdf"));
+    s.metric_becomes("excavator_dyn_runs_queued", 2.0).await;
+    // Every place taken: 503 at once, saying so.
+    let refused = s.post("/v1/runs", &small(), None).await;
+    assert_eq!(refused.headers()["retry-after"], "1");
+    let p = problem(refused, 503).await;
+    assert!(
+        p["detail"].as_str().unwrap().contains("max_queued_runs"),
+        "{p}"
+    );
+    // A modes request waits in the same queue: refused too.
+    problem(s.post("/v1/modes", &small(), None).await, 503).await;
+    assert_eq!(
+        s.metric("excavator_dyn_runs_rejected_capacity_total").await,
+        2.0
+    );
+    // The permit comes back: the waiting runs get it in the order they came.
+    drop(first);
+    let (a, b) = (a.await.unwrap(), b.await.unwrap());
+    assert_eq!(
+        (a.0, b.0),
+        (StatusCode::OK, StatusCode::OK),
+        "{} {}",
+        a.2,
+        b.2
+    );
+    for (run, t_end) in [(&a, 2.0), (&b, 3.0)] {
+        let last: Value = serde_json::from_str(run.2.lines().last().unwrap()).unwrap();
+        assert_eq!(last["event"], "summary", "{}", run.2);
+        assert!(run.2.contains(&format!("\"t_end_s\":{t_end:?}")));
+    }
+    assert!(
+        a.1 < b.1,
+        "one permit: the first to wait ran first, the second after it"
+    );
+    assert_eq!(s.metric("excavator_dyn_runs_queued").await, 0.0);
+    assert_eq!(
+        s.metric("excavator_dyn_runs_queue_timeouts_total").await,
+        0.0
+    );
+}
+
+#[tokio::test]
+async fn a_queued_run_is_refused_when_its_wait_runs_out_or_the_server_drains() {
+    let s = start(Config {
+        max_concurrent_runs: 1,
+        max_queued_runs: 4,
+        max_queue_wait: Duration::from_millis(300),
+        drain_grace: Duration::ZERO,
+        drain_timeout: Duration::from_millis(200),
+        ..Config::default()
+    })
+    .await;
+    let mut first = s.post("/v1/runs", &long_run(), None).await;
+    assert!(first.chunk().await.unwrap().is_some());
+    let waited = s.post("/v1/runs", &small(), None).await;
+    let p = problem(waited, 503).await;
+    assert!(p["type"].as_str().unwrap().ends_with("/capacity"), "{p}");
+    assert_eq!(
+        s.metric("excavator_dyn_runs_queue_timeouts_total").await,
+        1.0
+    );
+    assert_eq!(s.metric("excavator_dyn_runs_queued").await, 0.0);
+    // A body larger than the queue's memory budget is refused at once, not queued.
+    let s2 = start(Config {
+        max_concurrent_runs: 1,
+        max_queued_runs: 4,
+        queue_budget_bytes: 64,
+        ..Config::default()
+    })
+    .await;
+    let mut held = s2.post("/v1/runs", &long_run(), None).await;
+    assert!(held.chunk().await.unwrap().is_some());
+    problem(s2.post("/v1/runs", &small(), None).await, 503).await;
+    assert_eq!(
+        s2.metric("excavator_dyn_runs_queue_timeouts_total").await,
+        0.0
+    );
+    drop(held);
+    // Draining: a waiting run is told so at once.
+    let s3 = start(Config {
+        max_concurrent_runs: 1,
+        max_queued_runs: 4,
+        max_queue_wait: Duration::from_secs(60),
+        drain_grace: Duration::ZERO,
+        drain_timeout: Duration::from_millis(200),
+        ..Config::default()
+    })
+    .await;
+    let mut held = s3.post("/v1/runs", &long_run(), None).await;
+    assert!(held.chunk().await.unwrap().is_some());
+    let queued = s3.spawn_run(small());
+    s3.metric_becomes("excavator_dyn_runs_queued", 1.0).await;
+    s3.handle.shutdown();
+    let (status, _, text) = queued.await.unwrap();
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{text}");
+    assert!(text.contains("shutdown"), "{text}");
+    drop(held);
+    drop(first);
+}
+
 #[tokio::test]
 async fn a_client_that_stops_reading_loses_its_run_at_the_stall_timeout() {
     let s = start(Config {

@@ -43,6 +43,17 @@ pub struct ServeArgs {
     /// number of CPUs).
     #[arg(long, env = "EXCAVATOR_DYN_MAX_CONCURRENT_RUNS")]
     pub max_concurrent_runs: Option<usize>,
+    /// Requests that may wait for a run permit when every one is taken (in arrival order);
+    /// beyond, 503 at once. 0: no queue, a request finds a permit or gets 503.
+    #[arg(long, env = "EXCAVATOR_DYN_MAX_QUEUED_RUNS", default_value_t = 0)]
+    pub max_queued_runs: usize,
+    /// Longest wait of a queued request for a run permit [s]; then 503.
+    #[arg(long, env = "EXCAVATOR_DYN_MAX_QUEUE_WAIT_S", default_value_t = 10.0)]
+    pub max_queue_wait_s: f64,
+    /// Memory the bodies of queued requests may hold at once [bytes]; a request whose body
+    /// does not fit gets 503 at once.
+    #[arg(long, env = "EXCAVATOR_DYN_QUEUE_BUDGET_BYTES", default_value_t = DEFAULT_QUEUE_BUDGET)]
+    pub queue_budget_bytes: usize,
     /// Log format.
     #[arg(long, env = "EXCAVATOR_DYN_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
@@ -120,12 +131,22 @@ pub struct ServeArgs {
 /// Default of `preparation_budget_bytes`: 192 MiB, half the deployment's memory limit.
 pub const DEFAULT_PREPARATION_BUDGET: usize = 192 << 20;
 
+/// Default of `queue_budget_bytes`: 32 MiB of waiting request bodies.
+pub const DEFAULT_QUEUE_BUDGET: usize = 32 << 20;
+
 /// The limits of the transport, published with the run limits at `/v1/limits` and in the
 /// OpenAPI document.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ServiceLimits {
-    /// Computations at once (runs, modes, sweep cases, measurements); beyond: 503.
+    /// Computations at once (runs, modes, sweep cases, measurements); beyond, a run or
+    /// modes request waits in the queue (`max_queued_runs`), anything else gets 503.
     pub max_concurrent_runs: usize,
+    /// Run and modes requests that may wait for a permit, in arrival order; beyond: 503.
+    pub max_queued_runs: usize,
+    /// Longest wait in that queue [s]; then 503.
+    pub max_queue_wait_s: f64,
+    /// Memory the bodies of queued requests may hold at once [bytes]; beyond: 503.
+    pub queue_budget_bytes: usize,
     /// Connections open at once; beyond, the longest-idle one is closed, or 503 when
     /// every one has a request in flight.
     pub max_connections: usize,
@@ -164,6 +185,10 @@ pub struct Config {
     /// by the router, the rest by the pipeline.
     pub limits: Limits,
     pub max_concurrent_runs: usize,
+    /// The wait queue for a run permit: places, longest wait, bytes of waiting bodies.
+    pub max_queued_runs: usize,
+    pub max_queue_wait: Duration,
+    pub queue_budget_bytes: usize,
     pub api_keys: Vec<String>,
     pub cors_origins: Vec<String>,
     pub drain_timeout: Duration,
@@ -185,6 +210,9 @@ impl Config {
             run: self.limits.clone(),
             service: ServiceLimits {
                 max_concurrent_runs: self.max_concurrent_runs,
+                max_queued_runs: self.max_queued_runs,
+                max_queue_wait_s: self.max_queue_wait.as_secs_f64(),
+                queue_budget_bytes: self.queue_budget_bytes,
                 max_connections: self.max_connections,
                 header_read_timeout_s: self.header_read_timeout.as_secs_f64(),
                 body_read_timeout_s: self.body_read_timeout.as_secs_f64(),
@@ -209,6 +237,9 @@ impl Default for Config {
             addr: "127.0.0.1:8080".into(),
             limits: Limits::default(),
             max_concurrent_runs: default_concurrency(),
+            max_queued_runs: 0,
+            max_queue_wait: Duration::from_secs(10),
+            queue_budget_bytes: DEFAULT_QUEUE_BUDGET,
             api_keys: Vec::new(),
             cors_origins: Vec::new(),
             drain_timeout: Duration::from_secs(10),
@@ -291,6 +322,12 @@ impl TryFrom<ServeArgs> for Config {
             addr: a.addr,
             limits,
             max_concurrent_runs,
+            max_queued_runs: a.max_queued_runs,
+            max_queue_wait: Duration::from_secs_f64(seconds(
+                "max-queue-wait-s",
+                a.max_queue_wait_s,
+            )?),
+            queue_budget_bytes: a.queue_budget_bytes,
             api_keys: keep(a.api_keys),
             cors_origins: keep(a.cors_origins),
             drain_timeout: Duration::from_secs_f64(a.drain_timeout_s),
@@ -349,8 +386,20 @@ mod tests {
             "2",
             "--max-connections",
             "7",
+            "--max-queued-runs",
+            "64",
+            "--max-queue-wait-s",
+            "2.5",
         ])
         .unwrap();
+        assert_eq!(c.max_queued_runs, 64);
+        assert_eq!(c.published().service.max_queue_wait_s, 2.5);
+        assert_eq!(
+            config(&[]).unwrap().max_queued_runs,
+            0,
+            "no queue unless asked for"
+        );
+        assert!(config(&["--max-queue-wait-s", "0"]).is_err());
         assert_eq!(c.api_keys, ["a", "b", "c"]);
         assert_eq!(c.limits.max_samples, 10);
         assert_eq!(c.max_concurrent_runs, 3);

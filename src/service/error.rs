@@ -38,8 +38,12 @@ pub enum ApiError {
     MethodNotAllowed,
     /// API keys are configured and the request has none that matches: 401.
     Unauthorized,
-    /// Every run permit is taken: 503 with `Retry-After: 1`.
-    AtCapacity { max_concurrent_runs: usize },
+    /// Every run permit is taken and the wait queue is full (or this request waited in it
+    /// for `max_queue_wait_s`): 503 with `Retry-After: 1`.
+    AtCapacity {
+        max_concurrent_runs: usize,
+        max_queued_runs: usize,
+    },
     /// The server is draining: 503.
     ShuttingDown,
     /// The preparation memory budget is taken by other requests now: 503 with
@@ -130,12 +134,14 @@ impl ApiError {
             ),
             ApiError::AtCapacity {
                 max_concurrent_runs,
+                max_queued_runs,
             } => Problem::new(
                 503,
                 "capacity",
                 "Every run slot is busy",
                 format!(
-                    "{max_concurrent_runs} runs are in progress (max_concurrent_runs); retry later"
+                    "{max_concurrent_runs} runs are in progress (max_concurrent_runs) and \
+                     {max_queued_runs} may wait for one (max_queued_runs); retry later"
                 ),
             ),
             ApiError::PreparationBusy => Problem::new(

@@ -82,8 +82,9 @@ pub async fn run(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     let format = media::negotiate(headers.get(header::ACCEPT), RUN_FORMATS)?;
-    // The permit first: at capacity the answer is an immediate 503, without parsing.
-    let permit = streaming::take_permit(&state)?;
+    // The permit first (or a place in the queue for one): at capacity the answer is an
+    // immediate 503, without parsing.
+    let permit = streaming::wait_for_permit(&state, body.len()).await?;
     let prepared = prepare(&state, body).await?;
     streaming::respond(&state, permit, prepared, Job::Run, format)
 }
@@ -95,7 +96,7 @@ pub async fn modes(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     let format = media::negotiate(headers.get(header::ACCEPT), MODES_FORMATS)?;
-    let permit = streaming::take_permit(&state)?;
+    let permit = streaming::wait_for_permit(&state, body.len()).await?;
     let prepared = prepare(&state, body).await?;
     streaming::respond(&state, permit, prepared, Job::Modes, format)
 }

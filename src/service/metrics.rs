@@ -43,6 +43,8 @@ pub struct Metrics {
     runs_in_flight: AtomicI64,
     runs_ended: Mutex<BTreeMap<RunEnd, u64>>,
     runs_rejected_capacity: AtomicU64,
+    runs_queued: AtomicI64,
+    queue_timeouts: AtomicU64,
     runs_stalled: AtomicU64,
     connections_closed: Mutex<BTreeMap<&'static str, u64>>,
     samples_streamed: AtomicU64,
@@ -63,6 +65,16 @@ impl Metrics {
 
     pub fn rejected_for_capacity(&self) {
         self.runs_rejected_capacity.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// A request took a place in the wait queue (+1) or left it (-1).
+    pub fn queued(&self, delta: i64) {
+        self.runs_queued.fetch_add(delta, Ordering::Relaxed);
+    }
+
+    /// A queued request waited `max_queue_wait_s` without a permit (and got 503).
+    pub fn queue_timed_out(&self) {
+        self.queue_timeouts.fetch_add(1, Ordering::Relaxed);
     }
 
     /// A run stopped because its client read nothing for the stall timeout.
@@ -156,10 +168,24 @@ impl Metrics {
             &mut out,
             "excavator_dyn_runs_rejected_capacity_total",
             "counter",
-            "Runs refused with 503 because every permit was taken.",
+            "Runs refused with 503 because every permit was taken (and the wait queue was full, or the wait ran out).",
         );
         let rejected = self.runs_rejected_capacity.load(Ordering::Relaxed);
         let _ = writeln!(out, "{n} {rejected}");
+        let n = family(
+            &mut out,
+            "excavator_dyn_runs_queued",
+            "gauge",
+            "Requests waiting for a run permit now (at most max_queued_runs).",
+        );
+        let _ = writeln!(out, "{n} {}", self.runs_queued.load(Ordering::Relaxed));
+        let n = family(
+            &mut out,
+            "excavator_dyn_runs_queue_timeouts_total",
+            "counter",
+            "Queued requests refused with 503 after waiting max_queue_wait_s for a permit.",
+        );
+        let _ = writeln!(out, "{n} {}", self.queue_timeouts.load(Ordering::Relaxed));
         let n = family(
             &mut out,
             "excavator_dyn_runs_stalled_total",

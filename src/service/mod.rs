@@ -14,7 +14,9 @@
 //!
 //! Invariants: validation ends before a response starts (bad input gets a status code,
 //! never a half stream); a computation holds a permit for its whole life and there are
-//! never more than `max_concurrent_runs` (a request beyond gets 503 at once); a client
+//! never more than `max_concurrent_runs` (a run or modes request beyond waits in a bounded
+//! queue, `max_queued_runs`, for at most `max_queue_wait_s`; anything else gets 503 at
+//! once); a client
 //! that goes away stops its computation; no request produces a 500 or a panic.
 
 mod auth;
@@ -52,6 +54,8 @@ const BUDGET_UNIT: usize = 1 << 10;
 pub struct AppState {
     pub config: Config,
     permits: Arc<Semaphore>,
+    /// Run and modes requests waiting for a permit.
+    queue: streaming::Queue,
     /// The preparation memory budget, in [`BUDGET_UNIT`]s.
     preparation: Arc<Semaphore>,
     metrics: Arc<Metrics>,
@@ -68,6 +72,7 @@ impl AppState {
             .into();
         AppState {
             permits: Arc::new(Semaphore::new(config.max_concurrent_runs)),
+            queue: streaming::Queue::new(config.max_queued_runs, config.queue_budget_bytes),
             preparation: Arc::new(Semaphore::new(
                 (config.preparation_budget_bytes / BUDGET_UNIT).clamp(1, Semaphore::MAX_PERMITS),
             )),

@@ -58,7 +58,9 @@ fn limits_text(published: &PublishedLimits) -> String {
          ends with an `error` event of kind `wall-time`); a sweep's total cost (Σ n³ + \
          samples·n² over its cases) up to {:e}; a run whose estimated peak memory exceeds \
          {} bytes, or whose estimated time exceeds the wall-time limit, is refused before any \
-         work (422, problem type `cost`, with the estimate). Transport: {} runs at once, {} connections, \
+         work (422, problem type `cost`, with the estimate). Transport: {} runs at once, {} run or \
+         modes requests waiting for one (at most {} s each, {} bytes of their bodies; 503 beyond), \
+         {} connections, \
          headers within {} s, a body within {} s (408), an idle connection closed after {} \
          s, a client that reads nothing for {} s cut off (its run stopped, `stalled`), {} \
          bytes of preparation memory at once (503 when busy). `GET /v1/limits` returns them.",
@@ -72,6 +74,9 @@ fn limits_text(published: &PublishedLimits) -> String {
         limits.max_sweep_cost,
         limits.max_run_memory_bytes,
         published.service.max_concurrent_runs,
+        published.service.max_queued_runs,
+        published.service.max_queue_wait_s,
+        published.service.queue_budget_bytes,
         published.service.max_connections,
         published.service.header_read_timeout_s,
         published.service.body_read_timeout_s,

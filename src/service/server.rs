@@ -230,16 +230,22 @@ async fn serve_connection(tcp: TcpStream, app: Router, state: &Arc<AppState>, co
 /// The routes that take a run permit.
 const PERMIT_ROUTES: [&str; 4] = ["/v1/runs", "/v1/modes", "/v1/sweeps", "/v1/measurements"];
 
+/// Of those, the ones that may wait in the queue for it.
+const QUEUED_ROUTES: [&str; 2] = ["/v1/runs", "/v1/modes"];
+
 /// Under overload, most requests are refused: the refusal must cost next to nothing, or
-/// answering them takes the CPU from the runs. When no run permit is free, a POST to a
-/// route that needs one gets its 503 here, before the router and its layers (request id,
+/// answering them takes the CPU from the runs. When no run permit is free (and, for runs
+/// and modes, no place in the wait queue), a POST to a route that needs one gets its 503
+/// here, before the router and its layers (request id,
 /// trace, CORS, body, parsing): counted in /metrics, logged at debug only. Not when API
 /// keys or CORS origins are configured (the refusal must then carry what those layers
 /// add), nor while draining (that 503 says `shutdown`).
 fn shed(state: &AppState, req: &hyper::Request<Incoming>) -> Option<axum::response::Response> {
+    let path = req.uri().path();
     if req.method() != hyper::Method::POST
         || state.permits.available_permits() > 0
-        || !PERMIT_ROUTES.contains(&req.uri().path())
+        || !PERMIT_ROUTES.contains(&path)
+        || (QUEUED_ROUTES.contains(&path) && !state.queue.is_full())
         || !state.config.api_keys.is_empty()
         || !state.config.cors_origins.is_empty()
         || state.shutdown.is_draining()
@@ -252,6 +258,7 @@ fn shed(state: &AppState, req: &hyper::Request<Incoming>) -> Option<axum::respon
     let mut response =
         axum::response::IntoResponse::into_response(super::error::ApiError::AtCapacity {
             max_concurrent_runs: state.config.max_concurrent_runs,
+            max_queued_runs: state.config.max_queued_runs,
         });
     let id = req
         .headers()

@@ -115,26 +115,131 @@ impl Budget {
     }
 }
 
-/// A run permit, now or never: 503 (counted) when none is free, or while draining.
-/// Dense analyses that ended runs have abandoned still hold their cores: while there are
-/// `max_concurrent_runs` of them, no run starts either, so that leaving runs and starting
-/// new ones cannot pile up work.
-pub fn take_permit(state: &AppState) -> Result<OwnedSemaphorePermit, ApiError> {
+/// Why a request may not run now: draining, or the cores still held by abandoned dense
+/// analyses (while there are `max_concurrent_runs` of them, no run starts either, so that
+/// leaving runs and starting new ones cannot pile up work).
+fn refused_now(state: &AppState) -> Option<ApiError> {
     if state.shutdown.is_draining() {
-        return Err(ApiError::ShuttingDown);
+        return Some(ApiError::ShuttingDown);
     }
-    let at_capacity = || {
-        state.metrics.rejected_for_capacity();
-        ApiError::AtCapacity {
-            max_concurrent_runs: state.config.max_concurrent_runs,
-        }
-    };
     if crate::pipeline::abandoned_analyses() >= state.config.max_concurrent_runs {
-        return Err(at_capacity());
+        return Some(at_capacity(state));
+    }
+    None
+}
+
+fn at_capacity(state: &AppState) -> ApiError {
+    state.metrics.rejected_for_capacity();
+    ApiError::AtCapacity {
+        max_concurrent_runs: state.config.max_concurrent_runs,
+        max_queued_runs: state.config.max_queued_runs,
+    }
+}
+
+/// A run permit, now or never: 503 (counted) when none is free, or while draining (sweeps
+/// and measurements, which take several permits or hold one long).
+pub fn take_permit(state: &AppState) -> Result<OwnedSemaphorePermit, ApiError> {
+    if let Some(e) = refused_now(state) {
+        return Err(e);
     }
     Arc::clone(&state.permits)
         .try_acquire_owned()
-        .map_err(|_| at_capacity())
+        .map_err(|_| at_capacity(state))
+}
+
+/// A run permit for a run or modes request with a body of `body_bytes`: at once when one
+/// is free; else a place in the wait queue, if one of `max_queued_runs` is free and the
+/// body fits in `queue_budget_bytes`, for at most `max_queue_wait_s` (permits go to the
+/// waiting requests in arrival order: tokio's semaphore is fair); else 503 at once. A
+/// closed-loop client that is refused sends again at once, so under overload a queue
+/// keeps the cores on runs instead of on refusals. A shutdown's drain ends the wait.
+pub async fn wait_for_permit(
+    state: &AppState,
+    body_bytes: usize,
+) -> Result<OwnedSemaphorePermit, ApiError> {
+    if let Some(e) = refused_now(state) {
+        return Err(e);
+    }
+    if let Ok(permit) = Arc::clone(&state.permits).try_acquire_owned() {
+        return Ok(permit);
+    }
+    let Some(_place) = state.queue.enter(body_bytes, &state.metrics) else {
+        return Err(at_capacity(state));
+    };
+    tokio::select! {
+        permit = Arc::clone(&state.permits).acquire_owned() => match (permit, refused_now(state)) {
+            (Ok(permit), None) => Ok(permit),
+            (_, Some(e)) => Err(e),
+            (Err(_), None) => Err(at_capacity(state)),
+        },
+        () = tokio::time::sleep(state.config.max_queue_wait) => {
+            state.metrics.queue_timed_out();
+            Err(at_capacity(state))
+        }
+        () = state.shutdown.wait_draining() => Err(ApiError::ShuttingDown),
+    }
+}
+
+/// The requests waiting for a run permit: how many, and the bytes of their bodies.
+#[derive(Debug)]
+pub struct Queue {
+    max_places: usize,
+    max_bytes: usize,
+    taken: std::sync::Mutex<(usize, usize)>,
+}
+
+impl Queue {
+    pub fn new(max_places: usize, max_bytes: usize) -> Queue {
+        Queue {
+            max_places,
+            max_bytes,
+            taken: std::sync::Mutex::new((0, 0)),
+        }
+    }
+
+    /// Whether every place is taken (a request finding no permit gets 503 at once).
+    pub fn is_full(&self) -> bool {
+        self.lock().0 >= self.max_places
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, (usize, usize)> {
+        self.taken
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// A place for a request with a body of `bytes`, if one is free and the body fits.
+    fn enter<'a>(&'a self, bytes: usize, metrics: &'a Metrics) -> Option<QueuePlace<'a>> {
+        let mut taken = self.lock();
+        if taken.0 >= self.max_places || taken.1.saturating_add(bytes) > self.max_bytes {
+            return None;
+        }
+        taken.0 += 1;
+        taken.1 += bytes;
+        metrics.queued(1);
+        Some(QueuePlace {
+            queue: self,
+            bytes,
+            metrics,
+        })
+    }
+}
+
+/// A place in the [`Queue`], given back on drop (permit, timeout, drain, or the request's
+/// future dropped).
+struct QueuePlace<'a> {
+    queue: &'a Queue,
+    bytes: usize,
+    metrics: &'a Metrics,
+}
+
+impl Drop for QueuePlace<'_> {
+    fn drop(&mut self) {
+        let mut taken = self.queue.lock();
+        taken.0 -= 1;
+        taken.1 -= self.bytes;
+        self.metrics.queued(-1);
+    }
 }
 
 /// With a run permit (taken before preparation: at capacity, 503 at once), start the
