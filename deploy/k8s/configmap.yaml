@@ -37,8 +37,8 @@ data:
   EXCAVATOR_DYN_MAX_CONCURRENT_RUNS: "2"
   # A run or modes request that finds both busy waits (in arrival order) instead of
   # getting 503 at once: a client that retries at once would otherwise keep the cores busy
-  # with refusals (bench/README.md, load). At most 64 wait, 10 s each, 32 MiB of bodies.
-  EXCAVATOR_DYN_MAX_QUEUED_RUNS: "64"
+  # with refusals (bench/README.md, load). At most 256 wait, 10 s each, 32 MiB of bodies.
+  EXCAVATOR_DYN_MAX_QUEUED_RUNS: "256"
   EXCAVATOR_DYN_MAX_QUEUE_WAIT_S: "10"
   # On SIGTERM, how long runs in flight may go on. The Deployment's
   # terminationGracePeriodSeconds (35) must exceed its preStop sleep (5) + this + 8 s, or
