@@ -11,6 +11,7 @@
 
 mod adaptive;
 mod first_order;
+mod flush;
 mod generalized_alpha;
 mod sparse_equations;
 
@@ -66,6 +67,10 @@ pub fn integrate(
     on_sample: &mut SampleFn<'_>,
 ) -> Result<DirectStats, SolveError> {
     check_inputs(sys, y0, sampling)?;
+    // Subnormals are flushed to zero while the method runs (see `flush`): far ahead of a
+    // wave most of the state underflows, and subnormal arithmetic is 5-30× slower. Not with
+    // a subnormal atol, whose weights would then vanish.
+    let _flush = settings.atol.is_normal().then(flush::FlushSubnormals::new);
     match settings.method {
         DirectMethod::Bdf | DirectMethod::TrBdf2 | DirectMethod::Esdirk34 => {
             adaptive::integrate(sys, y0, settings, sampling, max_steps, on_sample)
