@@ -10,6 +10,7 @@ max |q_ref| over every output, q_ref the expm propagation.
 
     python3 bench/compare_scipy.py                    # default machine, 60 and 600 DOF
     python3 bench/compare_scipy.py --sizes 60,600,2000 --repeat 3
+    OPENBLAS_NUM_THREADS=1 python3 bench/compare_scipy.py --sizes 600,2000,20000 --repeat 2
     OPENBLAS_NUM_THREADS=1 python3 bench/compare_scipy.py --sizes "" --repeat 20   # the goals
 
 For the default machine it also prints the two goals of the whole process, measured in
@@ -30,12 +31,16 @@ import time
 import numpy as np
 import scipy
 import scipy.sparse
-from scipy.integrate import solve_ivp
+from scipy.integrate import BDF, Radau, solve_ivp
 from scipy.linalg import expm, cho_factor, cho_solve
+from scipy.sparse.linalg import expm_multiply
 
 # Above this many DOF SciPy integrates with a sparse Jacobian (M⁻¹K, M⁻¹F of a chain are
 # banded, so its state matrix is sparse).
 SPARSE_ABOVE = 100
+# Above this many DOF no n x n array is formed at all: the exact reference is SciPy's sparse
+# expm_multiply, and NumPy's eig, SciPy's Radau and the dense expm are skipped.
+DENSE_MAX = 3000
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -62,25 +67,36 @@ def default_machine(binary):
 
 def chain(n, rng):
     """A fixed-free chain of n masses; dampers on every third link and a few grounded
-    dashpots, so the damping is far from proportional."""
+    dashpots, so the damping is far from proportional. Built by its non-zeros (the same
+    draws and sums as a dense build, no n x n array): M, F, K as scipy.sparse CSR."""
     m = 50.0 * (1 + 0.5 * rng.random(n))
     k = 2e5 * (1 + 0.5 * rng.random(n))
     c = np.where(np.arange(n) % 3 == 0, 400.0 * (1 + rng.random(n)), 0.0)
-    M = np.diag(m)
-    K = np.zeros((n, n))
-    F = np.zeros((n, n))
+    kd = np.zeros(n)
+    fd = np.zeros(n)
     for i in range(n):
-        K[i, i] += k[i]
-        F[i, i] += c[i]
+        kd[i] += k[i]
+        fd[i] += c[i]
         if i + 1 < n:
-            K[i, i] += k[i + 1]
-            K[i + 1, i + 1] += 0.0
-            K[i, i + 1] = K[i + 1, i] = -k[i + 1]
-            F[i, i] += c[i + 1]
-            F[i + 1, i + 1] += c[i + 1]
-            F[i, i + 1] = F[i + 1, i] = -c[i + 1]
+            kd[i] += k[i + 1]
+            fd[i] += c[i + 1]
+            fd[i + 1] += c[i + 1]
     for j in rng.choice(n, size=max(1, n // 20), replace=False):
-        F[j, j] += 200.0
+        fd[j] += 200.0
+    off = np.arange(n - 1)
+
+    def tridiagonal(diag, sub):
+        rows = np.concatenate([np.arange(n), off, off + 1])
+        cols = np.concatenate([np.arange(n), off + 1, off])
+        vals = np.concatenate([diag, sub, sub])
+        a = scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(n, n))
+        a.eliminate_zeros()
+        a.sort_indices()
+        return a
+
+    M = scipy.sparse.diags(m).tocsr()
+    K = tridiagonal(kd, -k[1:])
+    F = tridiagonal(fd, -c[1:])
     names = [f"x{i}" for i in range(n)]
     y0 = np.zeros(2 * n)
     y0[n + n // 2] = 1.0  # a unit velocity kick at the middle mass
@@ -90,9 +106,22 @@ def chain(n, rng):
 
 
 def triplets(a):
-    """The non-zeros of a dense array in the model's sparse (triplet) form."""
+    """The non-zeros of a matrix (dense array or scipy.sparse) in the model's sparse
+    (triplet) form, row by row."""
+    if scipy.sparse.issparse(a):
+        a = a.tocoo()
+        return {"rows": a.row.tolist(), "cols": a.col.tolist(), "values": a.data.tolist()}
     rows, cols = np.nonzero(a)
     return {"rows": rows.tolist(), "cols": cols.tolist(), "values": a[rows, cols].tolist()}
+
+
+def dense(a):
+    """A dense copy, refused above DENSE_MAX DOF (n x n arrays of 20 000 DOF are 3.2 GB)."""
+    if not scipy.sparse.issparse(a):
+        return a
+    if a.shape[0] > DENSE_MAX:
+        raise ValueError(f"no dense copy above {DENSE_MAX} DOF")
+    return a.toarray()
 
 
 def request_for(p, rtol, atol, method):
@@ -104,22 +133,32 @@ def request_for(p, rtol, atol, method):
                          "M": triplets(p["M"]), "F": triplets(p["F"]), "K": triplets(p["K"])},
                "initial": {"velocity": {p["names"][n + i - n]: v
                                         for i, v in enumerate(p["y0"][n:]) if v != 0.0}}}
+        if n > 200:
+            req["modes"] = {"count": 50}
     req["sampling"] = {"t_end_s": p["t_end"], "interval_s": p["dt"]}
     req["direct"] = {"method": method, "rtol": rtol, "atol": atol}
     return req
 
 
 def run_ours(binary, p, rtol, atol, method, repeat):
+    """The whole `excavator-dyn run` process: best wall time over `repeat` runs, its peak
+    RSS (the largest over the runs, from wait4), and the last run's events."""
     req = request_for(p, rtol, atol, method)
     with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
         json.dump(req, f)
         path = f.name
-    best, lines = None, None
+    best, rss, lines = None, 0, None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        out = subprocess.run([binary, "run", path], capture_output=True, check=True).stdout
+        proc = subprocess.Popen([binary, "run", path], stdout=subprocess.PIPE)
+        out = proc.stdout.read()
+        _, status, usage = os.wait4(proc.pid, 0)
         dt = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            raise subprocess.CalledProcessError(proc.returncode, [binary, "run", path])
         best = dt if best is None else min(best, dt)
+        rss = max(rss, usage.ru_maxrss * 1024)  # ru_maxrss is in KiB on Linux
         lines = out
     os.unlink(path)
     events = [json.loads(l) for l in lines.decode().splitlines()]
@@ -127,30 +166,52 @@ def run_ours(binary, p, rtol, atol, method, repeat):
     exact = np.array([s["exact"] for s in samples])
     direct = np.array([s["direct"] for s in samples]) if "direct" in samples[0] else None
     summary = events[-1]
-    return best, exact, direct, summary
+    return best, rss, exact, direct, summary
 
 
 def state_matrix(p):
+    """A = [[0, I], [-M^-1 K, -M^-1 F]]: dense up to SPARSE_ABOVE DOF, scipy.sparse CSC
+    above (built from the non-zeros; M must then be diagonal, as the chains' is, so that
+    M^-1 K and M^-1 F keep their patterns)."""
     n = len(p["names"])
-    c = cho_factor(p["M"])
-    A = np.zeros((2 * n, 2 * n))
-    A[:n, n:] = np.eye(n)
-    A[n:, :n] = -cho_solve(c, p["K"])
-    A[n:, n:] = -cho_solve(c, p["F"])
+    if n <= SPARSE_ABOVE:
+        M, F, K = dense(p["M"]), dense(p["F"]), dense(p["K"])
+        c = cho_factor(M)
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -cho_solve(c, K)
+        A[n:, n:] = -cho_solve(c, F)
+        return A
+    M = scipy.sparse.csr_matrix(p["M"])
+    d = M.diagonal()
+    if (M - scipy.sparse.diags(d)).count_nonzero() != 0:
+        raise ValueError("the sparse state matrix needs a diagonal M")
+    minv = scipy.sparse.diags(1.0 / d)
+    K = scipy.sparse.csr_matrix(p["K"])
+    F = scipy.sparse.csr_matrix(p["F"])
+    A = scipy.sparse.bmat([[None, scipy.sparse.identity(n)], [-(minv @ K), -(minv @ F)]])
+    A = scipy.sparse.csc_matrix(A)
+    A.eliminate_zeros()
     return A
 
 
 def run_expm(p, times, repeat):
+    """The exact solution: dense expm(A dt) then one product per sample up to DENSE_MAX
+    DOF; above, SciPy's sparse expm_multiply on the output grid (no n x n array)."""
     A = state_matrix(p)
     best, Y = None, None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        phi = expm(A * p["dt"])
-        y = p["y0"].copy()
-        out = np.empty((len(times), len(y)))
-        for k in range(len(times)):
-            out[k] = y
-            y = phi @ y
+        if scipy.sparse.issparse(A) and len(p["names"]) > DENSE_MAX:
+            out = expm_multiply(A, p["y0"], start=0.0, stop=times[-1], num=len(times),
+                                endpoint=True)
+        else:
+            phi = expm(A.toarray() * p["dt"]) if scipy.sparse.issparse(A) else expm(A * p["dt"])
+            y = p["y0"].copy()
+            out = np.empty((len(times), len(y)))
+            for k in range(len(times)):
+                out[k] = y
+                y = phi @ y
         dt = time.perf_counter() - t0
         best = dt if best is None else min(best, dt)
         Y = out
@@ -158,11 +219,8 @@ def run_expm(p, times, repeat):
 
 
 def run_ivp(p, times, method, rtol, atol, repeat):
-    A = state_matrix(p)
-    if len(p["names"]) > SPARSE_ABOVE:
-        # SciPy's own sparse path (splu in the Newton solves), its best at large n.
-        A = scipy.sparse.csc_matrix(np.where(np.abs(A) > 0.0, A, 0.0))
-    best, Y = None, None
+    A = state_matrix(p)  # sparse above SPARSE_ABOVE: SciPy's splu in the Newton solves
+    best, Y, sol = None, None, None
     for _ in range(repeat):
         t0 = time.perf_counter()
         sol = solve_ivp(lambda t, y: A @ y, (0.0, times[-1]), p["y0"], method=method,
@@ -170,13 +228,28 @@ def run_ivp(p, times, method, rtol, atol, repeat):
         dt = time.perf_counter() - t0
         best = dt if best is None else min(best, dt)
         Y = sol.y.T
-    return best, Y
+    return best, Y, sol
+
+
+def count_steps(p, times, method, rtol, atol):
+    """Accepted steps of SciPy's method on the same problem (solve_ivp does not report
+    them): its solver class stepped to the end, untimed."""
+    A = state_matrix(p)
+    cls = {"BDF": BDF, "Radau": Radau}[method]
+    solver = cls(lambda t, y: A @ y, 0.0, p["y0"], times[-1], rtol=rtol, atol=atol, jac=A)
+    steps = 0
+    while solver.status == "running":
+        solver.step()
+        steps += 1
+    return steps
 
 
 def run_eig(p, repeat):
     """NumPy's (LAPACK) eigenvalues and eigenvectors of the same state matrix: the work of
     excavator-dyn's complex-modes stage, timed on its own."""
     A = state_matrix(p)
+    if scipy.sparse.issparse(A):
+        A = A.toarray()
     best = None
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -199,10 +272,20 @@ def rel_err(q, ref):
     return float((np.abs(q - ref).max(axis=0) / scale).max())
 
 
+def direct_stats(summary):
+    """excavator-dyn's direct-method statistics from the run's summary."""
+    d = summary.get("direct") or {}
+    d = d.get("stats", d)
+    keys = ["steps", "rejected_steps", "newton_iterations", "newton_failures",
+            "factorizations", "rhs_evaluations"]
+    return ", ".join(f"{k} {d[k]}" for k in keys if k in d)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--bin", default=os.path.join(ROOT, "target/release/excavator-dyn"))
-    ap.add_argument("--sizes", default="60,600,2000")
+    ap.add_argument("--sizes", default="60,600,2000",
+                    help="chain sizes in DOF, comma-separated (e.g. 600,2000,20000)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--rtol", type=float, default=1e-8)
     ap.add_argument("--atol", type=float, default=1e-10)
@@ -210,30 +293,37 @@ def main():
                     help="skip SciPy Radau above this many DOF")
     ap.add_argument("--skip-eig-above", type=int, default=2000,
                     help="skip NumPy's eig of the state matrix above this many DOF")
+    ap.add_argument("--no-machine", action="store_true",
+                    help="the chains only, without the default machine")
+    ap.add_argument("--steps", action="store_true",
+                    help="also count SciPy BDF's accepted steps (one more, untimed, run)")
     args = ap.parse_args()
     rng = np.random.default_rng(2018)
-    problems = [default_machine(args.bin)]
+    problems = [] if args.no_machine else [default_machine(args.bin)]
     problems += [chain(int(s), rng) for s in args.sizes.split(",") if s]
     load = " ".join(f"{v:.2f}" for v in os.getloadavg())
     print(f"SciPy {scipy.__version__}, NumPy {np.__version__}; rtol {args.rtol:g}, "
-          f"atol {args.atol:g}; best of {args.repeat}; errors vs expm propagation; "
+          f"atol {args.atol:g}; best of {args.repeat}; errors vs the exact propagation "
+          f"(expm, sparse expm_multiply above {DENSE_MAX} DOF); "
           f"load average {load} on {os.cpu_count()} CPUs\n")
     print(f"{'problem':<24} {'method':<22} {'time [ms]':>11} {'ratio':>9} {'max rel err':>12}")
+    table = []
     for p in problems:
         n = len(p["names"])
         times = np.arange(0, round(p["t_end"] / p["dt"]) + 1) * p["dt"]
-        t_ours, exact, direct, summary = run_ours(args.bin, p, args.rtol, args.atol, "bdf",
-                                                  args.repeat)
-        t_expm, ref = run_expm(p, times, args.repeat)
+        t_ours, rss, exact, direct, summary = run_ours(args.bin, p, args.rtol, args.atol,
+                                                       "bdf", args.repeat)
+        big = n > DENSE_MAX
+        t_expm, ref = run_expm(p, times, 1 if big else args.repeat)
         rows = [("excavator-dyn exact+bdf", t_ours, rel_err(direct, ref[:, :n]))]
         rows.append(("  its exact solution", None, rel_err(exact, ref[:, :n])))
-        rows.append(("scipy expm", t_expm, 0.0))
-        t_bdf, y_bdf = run_ivp(p, times, "BDF", args.rtol, args.atol, args.repeat)
+        rows.append(("scipy expm_multiply" if big else "scipy expm", t_expm, 0.0))
+        t_bdf, y_bdf, sol_bdf = run_ivp(p, times, "BDF", args.rtol, args.atol, args.repeat)
         rows.append(("scipy solve_ivp BDF", t_bdf, rel_err(y_bdf[:, :n], ref[:, :n])))
         t_rad = None
         if n <= args.skip_radau_above:
-            t_rad, y_rad = run_ivp(p, times, "Radau", args.rtol, args.atol,
-                                   min(args.repeat, 3) if n <= SPARSE_ABOVE else 1)
+            t_rad, y_rad, _ = run_ivp(p, times, "Radau", args.rtol, args.atol,
+                                      min(args.repeat, 3) if n <= SPARSE_ABOVE else 1)
             rows.append(("scipy solve_ivp Radau", t_rad, rel_err(y_rad[:, :n], ref[:, :n])))
         for name, t, err in rows:
             ts = f"{t * 1e3:11.2f}" if t is not None else " " * 11
@@ -241,8 +331,13 @@ def main():
             print(f"{p['name']:<24} {name:<22} {ts} {ratio} {err:12.2e}")
         timings = summary["timings"]
         print(f"{'':<24} excavator-dyn in process: {summary['wall_time_s'] * 1e3:.2f} ms; by stage [ms]: "
-              + ", ".join(f"{k[:-2]} {timings[k] * 1e3:.1f}" for k in STAGES))
-        if n <= args.skip_eig_above:
+              + ", ".join(f"{k[:-2]} {timings[k] * 1e3:.1f}" for k in STAGES if k in timings))
+        print(f"{'':<24} excavator-dyn peak RSS {rss / 2**20:.0f} MiB; BDF: {direct_stats(summary)}")
+        scipy_steps = (f"steps {count_steps(p, times, 'BDF', args.rtol, args.atol)}, "
+                       if args.steps else "")
+        print(f"{'':<24} SciPy BDF: {scipy_steps}nfev {sol_bdf.nfev}, njev {sol_bdf.njev}, "
+              f"nlu {sol_bdf.nlu}")
+        if n <= min(args.skip_eig_above, DENSE_MAX):
             t_eig = run_eig(p, min(args.repeat, 2 if n < 1000 else 1))
             print(f"{'':<24} numpy eig of the {2 * n}-state matrix (our complex_modes stage): "
                   f"{t_eig * 1e3:.1f} ms against our {timings['complex_modes_s'] * 1e3:.1f} ms")
@@ -259,7 +354,17 @@ def main():
                   f"{'met' if radau >= 100 else 'NOT met'}), {vs_expm:.2f}x NumPy expm "
                   f"propagation (goal <= 2x: {'met' if vs_expm <= 2 else 'NOT met'}); "
                   f"load average {load}")
+        else:
+            table.append((n, t_ours, rss, t_bdf))
         print()
+    if table:
+        load = " ".join(f"{v:.2f}" for v in os.getloadavg())
+        print(f"Chains, whole excavator-dyn run against SciPy solve_ivp BDF (sparse Jacobian), "
+              f"best of {args.repeat}; load average {load}")
+        print(f"{'DOF':>7} {'ours [s]':>9} {'peak RSS':>9} {'SciPy BDF [s]':>14} "
+              f"{'ratio (goal >= 3x)':>19}")
+        for n, t, rss, t_bdf in table:
+            print(f"{n:>7} {t:9.2f} {rss / 2**20:5.0f} MiB {t_bdf:14.2f} {t_bdf / t:18.2f}x")
     return 0
 
 
