@@ -342,11 +342,14 @@ impl MatricesModel {
             );
             return Err(c.violations);
         }
+        // Duplicates by a set of the names seen (a scan of the earlier names each time is
+        // O(n²): 0.3 s at 20 000 coordinates).
+        let mut seen = std::collections::HashSet::with_capacity(n);
         for (i, name) in self.coordinates.iter().enumerate() {
             if name.is_empty() {
                 c.push(format!("{at}/coordinates/{i}"), "must not be empty");
             }
-            if self.coordinates[..i].contains(name) {
+            if !seen.insert(name.as_str()) {
                 c.push(
                     format!("{at}/coordinates/{i}"),
                     format!("duplicate coordinate name {name:?}"),
