@@ -10,6 +10,7 @@
 //! Adding a backend (e.g. the sparse faer path) touches [`adaptive`] only.
 
 mod adaptive;
+mod block_lu;
 mod first_order;
 mod flush;
 mod generalized_alpha;

@@ -2,12 +2,14 @@
 //! mass-matrix form, streaming the samples as the integrator passes them.
 //!
 //! Backend: dense `NalgebraMat` + `NalgebraLU` (partial pivoting) for small or dense
-//! systems, the problem given as closures; `FaerSparseMat` + `FaerSparseLU` when the system
-//! is large and sparse, the problem given as its matrices ([`SparseLinearOde`]: no pattern
+//! systems, the problem given as closures; `FaerSparseMat` + [`BlockSchurLu`] (faer's sparse
+//! LU of the n × n Schur complement M + cF + c²K of the Newton matrix) when the system is
+//! large and sparse, the problem given as its matrices ([`SparseLinearOde`]: no pattern
 //! probing, nothing of size n × n). diffsol's
 //! dense `FaerLU` is deliberately not used: it pivots fully and is ~10× slower per
 //! factorization at n = 2000 (docs/model.md §7.6).
 
+use super::block_lu::BlockSchurLu;
 use super::first_order::FirstOrderForm;
 use super::sparse_equations::SparseLinearOde;
 use super::{DirectStats, SampleFn, SampleSink};
@@ -16,7 +18,7 @@ use crate::solutions::SolveError;
 use crate::system::{LinearSystem, SparseSystem};
 use diffsol::error::OdeSolverError;
 use diffsol::{
-    DiffsolError, FaerSparseLU, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeEquations,
+    DiffsolError, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeEquations,
     OdeSolverMethod, OdeSolverProblem, OdeSolverState, OdeSolverStopReason, Op, Tableau, Vector,
 };
 
@@ -79,11 +81,9 @@ fn run_sparse(
     let result = match settings.method {
         // The true starting rate, as on the dense backend (see `start_from_true_rate`).
         DirectMethod::Bdf => {
-            let mut state = problem.bdf_state::<FaerSparseLU<f64>>().map_err(setup)?;
+            let mut state = problem.bdf_state::<BlockSchurLu>().map_err(setup)?;
             start_from_true_rate(&mut state, form, y0, settings, 1);
-            let solver = problem
-                .bdf_solver::<FaerSparseLU<f64>>(state)
-                .map_err(setup)?;
+            let solver = problem.bdf_solver::<BlockSchurLu>(state).map_err(setup)?;
             drive(
                 solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
             )
@@ -91,11 +91,11 @@ fn run_sparse(
         DirectMethod::TrBdf2 => {
             let tableau = Tableau::<f64>::tr_bdf2();
             let mut state = problem
-                .rk_state_and_consistent::<FaerSparseLU<f64>>(&tableau)
+                .rk_state_and_consistent::<BlockSchurLu>(&tableau)
                 .map_err(setup)?;
             start_from_true_rate(&mut state, form, y0, settings, tableau.order());
             let solver = problem
-                .tr_bdf2_solver::<FaerSparseLU<f64>>(state)
+                .tr_bdf2_solver::<BlockSchurLu>(state)
                 .map_err(setup)?;
             drive(
                 solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
@@ -104,11 +104,11 @@ fn run_sparse(
         DirectMethod::Esdirk34 => {
             let tableau = Tableau::<f64>::esdirk34();
             let mut state = problem
-                .rk_state_and_consistent::<FaerSparseLU<f64>>(&tableau)
+                .rk_state_and_consistent::<BlockSchurLu>(&tableau)
                 .map_err(setup)?;
             start_from_true_rate(&mut state, form, y0, settings, tableau.order());
             let solver = problem
-                .esdirk34_solver::<FaerSparseLU<f64>>(state)
+                .esdirk34_solver::<BlockSchurLu>(state)
                 .map_err(setup)?;
             drive(
                 solver, &problem, y0, sampling, max_steps, on_sample, &mut stats,
