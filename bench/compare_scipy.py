@@ -142,24 +142,24 @@ def request_for(p, rtol, atol, method):
 
 def run_ours(binary, p, rtol, atol, method, repeat):
     """The whole `excavator-dyn run` process: best wall time over `repeat` runs, its peak
-    RSS (the largest over the runs, from wait4), and the last run's events."""
+    RSS (the largest over the runs, by GNU time's %M: the rusage of a child forked from
+    Python itself would count Python's own pages, inherited before the exec), and the last
+    run's events."""
     req = request_for(p, rtol, atol, method)
     with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
         json.dump(req, f)
         path = f.name
-    best, rss, lines = None, 0, None
+    timer = ["/usr/bin/time", "-f", "%M"] if os.path.exists("/usr/bin/time") else []
+    best, rss, lines = None, None, None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        proc = subprocess.Popen([binary, "run", path], stdout=subprocess.PIPE)
-        out = proc.stdout.read()
-        _, status, usage = os.wait4(proc.pid, 0)
+        proc = subprocess.run(timer + [binary, "run", path], capture_output=True, check=True)
         dt = time.perf_counter() - t0
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        if proc.returncode != 0:
-            raise subprocess.CalledProcessError(proc.returncode, [binary, "run", path])
         best = dt if best is None else min(best, dt)
-        rss = max(rss, usage.ru_maxrss * 1024)  # ru_maxrss is in KiB on Linux
-        lines = out
+        if timer:
+            kib = int(proc.stderr.decode().strip().splitlines()[-1])
+            rss = max(rss or 0, kib * 1024)
+        lines = proc.stdout
     os.unlink(path)
     events = [json.loads(l) for l in lines.decode().splitlines()]
     samples = [e for e in events if e["event"] == "sample"]
@@ -272,10 +272,13 @@ def rel_err(q, ref):
     return float((np.abs(q - ref).max(axis=0) / scale).max())
 
 
+def mib(rss):
+    return "n/a" if rss is None else f"{rss / 2**20:.0f} MiB"
+
+
 def direct_stats(summary):
     """excavator-dyn's direct-method statistics from the run's summary."""
-    d = summary.get("direct") or {}
-    d = d.get("stats", d)
+    d = summary.get("solver") or {}
     keys = ["steps", "rejected_steps", "newton_iterations", "newton_failures",
             "factorizations", "rhs_evaluations"]
     return ", ".join(f"{k} {d[k]}" for k in keys if k in d)
@@ -332,7 +335,7 @@ def main():
         timings = summary["timings"]
         print(f"{'':<24} excavator-dyn in process: {summary['wall_time_s'] * 1e3:.2f} ms; by stage [ms]: "
               + ", ".join(f"{k[:-2]} {timings[k] * 1e3:.1f}" for k in STAGES if k in timings))
-        print(f"{'':<24} excavator-dyn peak RSS {rss / 2**20:.0f} MiB; BDF: {direct_stats(summary)}")
+        print(f"{'':<24} excavator-dyn peak RSS {mib(rss)}; BDF: {direct_stats(summary)}")
         scipy_steps = (f"steps {count_steps(p, times, 'BDF', args.rtol, args.atol)}, "
                        if args.steps else "")
         print(f"{'':<24} SciPy BDF: {scipy_steps}nfev {sol_bdf.nfev}, njev {sol_bdf.njev}, "
@@ -364,7 +367,7 @@ def main():
         print(f"{'DOF':>7} {'ours [s]':>9} {'peak RSS':>9} {'SciPy BDF [s]':>14} "
               f"{'ratio (goal >= 3x)':>19}")
         for n, t, rss, t_bdf in table:
-            print(f"{n:>7} {t:9.2f} {rss / 2**20:5.0f} MiB {t_bdf:14.2f} {t_bdf / t:18.2f}x")
+            print(f"{n:>7} {t:9.2f} {mib(rss):>9} {t_bdf:14.2f} {t_bdf / t:18.2f}x")
     return 0
 
 
