@@ -28,6 +28,9 @@ use nalgebra::DMatrix;
 /// Block size of the Krylov basis: the largest multiplicity found reliably.
 pub const BLOCK: usize = 4;
 
+/// Basis vectors per product when the Ritz vectors are formed.
+const RITZ_PANEL: usize = 32;
+
 /// Accepted relative residual bound of a Ritz pair of the shift-inverted operator.
 pub const TOLERANCE: f64 = 1e-11;
 
@@ -171,18 +174,27 @@ pub fn lowest_modes(
                      a Krylov basis of {processed} vectors"
                 )));
             }
-            // Ritz vectors X = Q_p Y (n × count).
-            let mut x = DMatrix::<f64>::zeros(n, count);
-            for (col, &c) in wanted.iter().enumerate() {
-                let mut xc = x.column_mut(col);
-                for (j, q) in basis.iter().take(p).enumerate() {
-                    let yj = y[(j, c)];
-                    if yj != 0.0 {
-                        xc.iter_mut().zip(q).for_each(|(o, qi)| *o += yj * qi);
-                    }
-                }
+            // Ritz vectors X = Q_p Y (n × count) by faer products (blocked, SIMD) over
+            // panels of RITZ_PANEL basis vectors, so that the copy of Q is one panel.
+            let mut xq = faer::Mat::<f64>::zeros(n, count);
+            for start in (0..p).step_by(RITZ_PANEL) {
+                let end = (start + RITZ_PANEL).min(p);
+                let q = faer::Mat::<f64>::from_fn(n, end - start, |i, j| basis[start + j][i]);
+                let yw = faer::Mat::<f64>::from_fn(end - start, count, |j, col| {
+                    y[(start + j, wanted[col])]
+                });
+                faer::linalg::matmul::matmul(
+                    xq.as_mut(),
+                    faer::Accum::Add,
+                    q.as_ref(),
+                    yw.as_ref(),
+                    1.0,
+                    faer::Par::Seq,
+                );
             }
             drop(basis);
+            let x = DMatrix::<f64>::from_fn(n, count, |i, col| xq[(i, col)]);
+            drop(xq);
             if !progress(0.95) {
                 return Err(AnalysisError::Stopped);
             }
