@@ -71,6 +71,12 @@ fn run_sparse(
         .map_err(|e| SolveError::Setup(format!("diffsol problem: {e}")))?;
     problem.ode_options.max_number_timesteps = max_steps;
     problem.ode_options.update_rhs_jacobian_after_steps = usize::MAX;
+    // The step-size factor err^(−1/(k+1)) of the textbook controller, SciPy's BDF's, rather
+    // than diffsol's damped err^(−0.5/(k+1)): on the 600-DOF chain of
+    // `bench/compare_scipy.py` 907 steps instead of 1126 for a global error of 7.1e-6
+    // against the exact solution (diffsol's default 2.3e-6, SciPy BDF's own 8.6e-6 in 858
+    // steps at the same rtol and atol).
+    problem.ode_options.pi_control_integral = 1.0;
     let mut stats = DirectStats {
         method: settings.method.name().to_string(),
         linear_solver: "sparse-faer-lu".to_string(),
