@@ -267,6 +267,7 @@ export class StreamReader {
     this.rest = "";
     this.raw = [];
     this.last = -Infinity;
+    this.now = 0; // the time given to the last push
     this.scanned = 0; // sample lines read by the reader
     this.parsed = 0; // lines parsed by JSON.parse (events, and samples of another shape)
   }
