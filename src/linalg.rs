@@ -23,6 +23,29 @@ pub fn faer_view(m: &DMatrix<Complex64>) -> MatRef<'_, Complex64> {
     MatRef::from_column_major_slice(m.as_slice(), m.nrows(), m.ncols())
 }
 
+/// A faer view of a real nalgebra matrix, without a copy (both are column-major).
+pub fn real_view(m: &DMatrix<f64>) -> MatRef<'_, f64> {
+    MatRef::from_column_major_slice(m.as_slice(), m.nrows(), m.ncols())
+}
+
+/// out = a · b by faer's sequential product (blocked, SIMD); the caller's thread does
+/// the work, so that concurrent runs do not contend for a pool.
+pub fn product(out: faer::MatMut<'_, f64>, a: MatRef<'_, f64>, b: MatRef<'_, f64>) {
+    faer::linalg::matmul::matmul(out, faer::Accum::Replace, a, b, 1.0, faer::Par::Seq);
+}
+
+/// a · b as a new nalgebra matrix (see [`product`]).
+pub fn times(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> DMatrix<f64> {
+    let mut out = DMatrix::<f64>::zeros(a.nrows(), b.ncols());
+    let (r, c) = out.shape();
+    product(
+        faer::MatMut::from_column_major_slice_mut(out.as_mut_slice(), r, c),
+        a,
+        b,
+    );
+    out
+}
+
 /// Cholesky factor M = L Lᵀ of a symmetric matrix (its lower triangle is read); `None`
 /// when M is not positive definite.
 pub fn cholesky(m: &DMatrix<f64>) -> Option<Llt<f64>> {

@@ -196,6 +196,15 @@ fn singular_and_indefinite_stiffness() {
     let sys = chain(100, false, 0.5);
     let part = partial(&sys, 10);
     assert_eq!(part.modes[0].omega_rad_s, 0.0, "{:?}", part.modes[0]);
+    // The first shift lies ~10⁸ times closer to ω² = 0 than to the 10th mode, which leaves
+    // residuals of ~10⁻⁹; the search is repeated with a shift closer to the spectrum.
+    let info = part.partial.as_ref().unwrap();
+    assert!(info.shift < -1e-3, "second shift {:e}", info.shift);
+    assert!(
+        info.max_normal_residual < 1e-11,
+        "residual {:e}",
+        info.max_normal_residual
+    );
     assert_match(&sys, 10, 1e-9);
     // A negative spring at the first mass: one negative ω², found first.
     let mut sys = chain(100, true, 0.5);

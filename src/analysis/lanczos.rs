@@ -6,9 +6,15 @@
 //!   proves K − σM positive definite. Every ω² − σ is then positive and the largest
 //!   eigenvalues θ = 1/(ω² − σ) of the operator (K − σM)⁻¹ M are the lowest ω², also when K
 //!   is singular (rigid-body modes) or indefinite (a statically unstable direction).
+//!   When that first shift lies far below the modes found relative to their span (ratio
+//!   (ω²_max − σ)/(ω²_min − σ) > 10⁶, as with a rigid-body mode), rounding would leave
+//!   residuals of ε times that ratio, so the search is repeated once with σ just below the
+//!   lowest mode found (10⁻⁴ of the span).
 //! - The operator is self-adjoint in the M inner product; the Krylov basis is built in
 //!   blocks of [`BLOCK`] vectors (so that an eigenvalue of multiplicity up to [`BLOCK`] is
-//!   found with all its copies) and fully reorthogonalized (classical Gram-Schmidt, twice).
+//!   found with all its copies) and fully reorthogonalized: block classical Gram-Schmidt,
+//!   twice, a block at a time (two faer products per pass, so the basis is read once per
+//!   block), then within the block.
 //!   Memory: the basis, O(m n) for m ≤ [`max_dimension`] vectors, plus the factor.
 //! - The Ritz pairs of the projected matrix are accepted when the residual bound
 //!   ‖(K − σM)⁻¹Mx − θx‖_M ≤ [`TOLERANCE`]·θ holds for every wanted pair; the Ritz vectors
@@ -27,9 +33,6 @@ use nalgebra::DMatrix;
 
 /// Block size of the Krylov basis: the largest multiplicity found reliably.
 pub const BLOCK: usize = 4;
-
-/// Basis vectors per product when the Ritz vectors are formed.
-const RITZ_PANEL: usize = 32;
 
 /// Accepted relative residual bound of a Ritz pair of the shift-inverted operator.
 pub const TOLERANCE: f64 = 1e-11;
@@ -73,59 +76,126 @@ pub fn lowest_modes(
             "{count} modes asked of a system of {n} coordinates"
         )));
     }
-    let (llt, shift) = factorize_below_spectrum(k, m)?;
-    let op = |x: &[f64], out: &mut Vec<f64>| {
+    let shifts = Shifts::new(k, m)?;
+    let (llt, shift) = shifts.below_spectrum()?;
+    let first = krylov(k, m, count, &llt, shift, progress)?;
+    drop(llt);
+    // Rounding in the operator leaves each Ritz pair a residual of about ε·θ_max/θ_j,
+    // θ_j = 1/(ω_j² − σ). A shift far below the wanted spectrum relative to its width
+    // (a rigid-body mode at ω² = 0 with the tiny first shift) makes that ratio κ large:
+    // search again with σ just below the lowest mode found, at SPAN_SHIFT of the span.
+    let lowest = first.omega2[0];
+    let span = first.omega2[count - 1] - lowest;
+    let kappa = (first.omega2[count - 1] - shift) / (lowest - shift);
+    if kappa > MAX_SPREAD && span > 0.0 {
+        let sigma = lowest - SPAN_SHIFT * span;
+        if let Some(llt) = shifts.at(sigma) {
+            let reported = std::cell::Cell::new(0.0f64);
+            let again = krylov(k, m, count, &llt, sigma, &|f| {
+                reported.set(reported.get().max(f));
+                progress(reported.get())
+            })?;
+            return Ok(LowestModes {
+                operator_applications: first.operator_applications + again.operator_applications,
+                ..again
+            });
+        }
+    }
+    Ok(first)
+}
+
+/// Above this ratio (ω²_max − σ)/(ω²_min − σ) of the modes found, the search is repeated
+/// with a shift closer to the spectrum (residuals of ε times the ratio).
+const MAX_SPREAD: f64 = 1e6;
+
+/// The second shift's distance below the lowest mode, as a fraction of the modes' span:
+/// the ratio is then about 1/SPAN_SHIFT.
+const SPAN_SHIFT: f64 = 1e-4;
+
+/// Shift-invert Lanczos with the factor `llt` of K − σM.
+fn krylov(
+    k: &SparseMatrix,
+    m: &SparseMatrix,
+    count: usize,
+    llt: &Llt<usize, f64>,
+    shift: f64,
+    progress: &dyn Fn(f64) -> bool,
+) -> Result<LowestModes, AnalysisError> {
+    let n = k.n();
+    let op = |x: &[f64], out: &mut [f64]| {
         m.mul_vec(x, out);
-        let view = faer::MatMut::from_column_major_slice_mut(out.as_mut_slice(), n, 1);
+        let view = faer::MatMut::from_column_major_slice_mut(out, n, 1);
         llt.solve_in_place(view);
     };
 
     let max_dim = max_dimension(count, n);
     let b = BLOCK.min(n);
     let mut rng = SplitMix(0x2018_0516);
-    // The basis (M-orthonormal columns) and the projected matrix H by columns:
-    // Op q_c = Σ_i h[c][i] q_i, h[c] as long as the basis when column c was processed.
-    let mut basis: Vec<Vec<f64>> = Vec::with_capacity(max_dim + b);
+    // The basis (M-orthonormal columns, stored column-major in one buffer) and the
+    // projected matrix H by columns: Op q_c = Σ_i h[c][i] q_i, h[c] as long as the basis
+    // when column c was processed.
+    let mut basis = Basis::new(n, max_dim + b);
     let mut h: Vec<Vec<f64>> = Vec::with_capacity(max_dim);
     let mut scratch = vec![0.0; n];
     for _ in 0..b {
         let mut w = rng.vector(n);
-        if !orthonormalize(&mut w, &basis, m, &mut scratch).0 {
+        if !basis.orthonormalize(&mut w, m, &mut scratch).0 {
             break;
         }
-        basis.push(w);
+        basis.push(&w);
     }
     let mut applications = 0usize;
     let mut last_check = 0usize;
     let mut processed = 0usize;
     loop {
-        // Extend: apply the operator to the next unprocessed basis vector.
+        // Extend: apply the operator to the next block of unprocessed basis vectors and
+        // orthogonalize the block against the basis at once (two matrix products per
+        // pass read the basis once for the whole block), then within the block.
         if processed < basis.len() && processed < max_dim {
-            let mut w = vec![0.0; n];
-            op(&basis[processed], &mut w);
-            applications += 1;
-            let (ok, mut coeffs, beta) = orthonormalize(&mut w, &basis, m, &mut scratch);
-            if ok {
-                coeffs.push(beta);
-                basis.push(w);
-            } else if basis.len() < n {
-                // The Krylov space is invariant: continue it with a fresh direction
-                // (coefficient 0 in H, so the Arnoldi relation still holds).
-                loop {
-                    let mut fresh = rng.vector(n);
-                    let (ok, _, _) = orthonormalize(&mut fresh, &basis, m, &mut scratch);
-                    if ok {
-                        coeffs.push(0.0);
-                        basis.push(fresh);
-                        break;
-                    }
-                    if basis.len() >= n {
-                        break;
+            let cols = (basis.len() - processed).min(max_dim - processed).min(b);
+            let base = basis.len();
+            let mut block = vec![0.0; n * cols];
+            let mut m_block = vec![0.0; n * cols];
+            let mut norm0 = Vec::with_capacity(cols);
+            for i in 0..cols {
+                let (w, mw) = (
+                    &mut block[i * n..(i + 1) * n],
+                    &mut m_block[i * n..(i + 1) * n],
+                );
+                op(basis.column(processed + i), w);
+                m.mul_vec(w, mw);
+                norm0.push(dot(w, mw).max(0.0).sqrt());
+            }
+            applications += cols;
+            let c = basis.project(0, &mut block, &mut m_block, m);
+            for i in 0..cols {
+                let w = &mut block[i * n..(i + 1) * n];
+                scratch.copy_from_slice(&m_block[i * n..(i + 1) * n]);
+                let mut coeffs = c[i * base..(i + 1) * base].to_vec();
+                coeffs.extend(basis.project(base, w, &mut scratch, m));
+                let (ok, beta) = normalize(w, &scratch, norm0[i]);
+                if ok {
+                    coeffs.push(beta);
+                    basis.push(w);
+                } else if basis.len() < n {
+                    // The Krylov space is invariant: continue it with a fresh direction
+                    // (coefficient 0 in H, so the Arnoldi relation still holds).
+                    loop {
+                        let mut fresh = rng.vector(n);
+                        let (ok, _, _) = basis.orthonormalize(&mut fresh, m, &mut scratch);
+                        if ok {
+                            coeffs.push(0.0);
+                            basis.push(&fresh);
+                            break;
+                        }
+                        if basis.len() >= n {
+                            break;
+                        }
                     }
                 }
+                h.push(coeffs);
+                processed += 1;
             }
-            h.push(coeffs);
-            processed += 1;
         }
         let exhausted = processed >= basis.len() || processed >= max_dim;
         let due =
@@ -174,24 +244,17 @@ pub fn lowest_modes(
                      a Krylov basis of {processed} vectors"
                 )));
             }
-            // Ritz vectors X = Q_p Y (n × count) by faer products (blocked, SIMD) over
-            // panels of RITZ_PANEL basis vectors, so that the copy of Q is one panel.
+            // Ritz vectors X = Q_p Y (n × count): one faer product (blocked, SIMD).
+            let yw = faer::Mat::<f64>::from_fn(p, count, |j, col| y[(j, wanted[col])]);
             let mut xq = faer::Mat::<f64>::zeros(n, count);
-            for start in (0..p).step_by(RITZ_PANEL) {
-                let end = (start + RITZ_PANEL).min(p);
-                let q = faer::Mat::<f64>::from_fn(n, end - start, |i, j| basis[start + j][i]);
-                let yw = faer::Mat::<f64>::from_fn(end - start, count, |j, col| {
-                    y[(start + j, wanted[col])]
-                });
-                faer::linalg::matmul::matmul(
-                    xq.as_mut(),
-                    faer::Accum::Add,
-                    q.as_ref(),
-                    yw.as_ref(),
-                    1.0,
-                    faer::Par::Seq,
-                );
-            }
+            faer::linalg::matmul::matmul(
+                xq.as_mut(),
+                faer::Accum::Replace,
+                basis.first(p),
+                yw.as_ref(),
+                1.0,
+                faer::Par::Seq,
+            );
             drop(basis);
             let x = DMatrix::<f64>::from_fn(n, count, |i, col| xq[(i, col)]);
             drop(xq);
@@ -215,69 +278,154 @@ pub fn lowest_modes(
     }
 }
 
-/// Cholesky of K − σM for the first σ of [`SHIFTS`] that makes it positive definite.
-fn factorize_below_spectrum(
-    k: &SparseMatrix,
-    m: &SparseMatrix,
-) -> Result<(Llt<usize, f64>, f64), AnalysisError> {
-    let rho = k
-        .diagonal()
-        .iter()
-        .zip(m.diagonal())
-        .filter(|(_, mi)| *mi > 0.0)
-        .map(|(ki, mi)| ki.abs() / mi)
-        .fold(0.0, f64::max);
-    let rho = if rho > 0.0 && rho.is_finite() {
-        rho
-    } else {
-        1.0
-    };
-    // One pattern (the union of K's and M's) and one symbolic factorization for all shifts.
-    let pattern = SparseMatrix::combine(1.0, k, 1.0, m);
-    let symbolic = SymbolicLlt::try_new(pattern.as_faer().symbolic(), Side::Lower)
-        .map_err(|e| AnalysisError::Eigen(format!("symbolic factorization: {e:?}")))?;
-    for s in SHIFTS {
-        let sigma = -s * rho;
-        let a = SparseMatrix::combine(1.0, k, -sigma, m);
-        // `combine` keeps the union pattern, so the symbolic factorization applies.
-        if let Ok(llt) = Llt::try_new_with_symbolic(symbolic.clone(), a.as_faer(), Side::Lower) {
-            return Ok((llt, sigma));
-        }
-    }
-    Err(AnalysisError::Eigen(format!(
-        "no shift down to σ = {:e} makes K − σM positive definite",
-        -SHIFTS[SHIFTS.len() - 1] * rho
-    )))
+/// Cholesky factorizations of K − σM, one symbolic analysis (of the union of K's and M's
+/// patterns) for every σ.
+struct Shifts<'a> {
+    k: &'a SparseMatrix,
+    m: &'a SparseMatrix,
+    symbolic: SymbolicLlt<usize>,
 }
 
-/// M-orthogonalize w against the basis (classical Gram-Schmidt, twice) and normalize it.
-/// Returns (kept, the coefficients ⟨w, q_i⟩_M, the M-norm after orthogonalization); `kept`
-/// is false when w lay in the span of the basis to rounding.
-fn orthonormalize(
-    w: &mut [f64],
-    basis: &[Vec<f64>],
-    m: &SparseMatrix,
-    mw: &mut [f64],
-) -> (bool, Vec<f64>, f64) {
-    m.mul_vec(w, mw);
-    let norm0 = dot(w, mw).max(0.0).sqrt();
-    let mut coeffs = vec![0.0; basis.len()];
-    for _pass in 0..2 {
-        let c: Vec<f64> = basis.iter().map(|q| dot(q, mw)).collect();
-        for (q, &cj) in basis.iter().zip(&c) {
-            if cj != 0.0 {
-                w.iter_mut().zip(q).for_each(|(wi, qi)| *wi -= cj * qi);
+impl<'a> Shifts<'a> {
+    fn new(k: &'a SparseMatrix, m: &'a SparseMatrix) -> Result<Self, AnalysisError> {
+        let pattern = SparseMatrix::combine(1.0, k, 1.0, m);
+        let symbolic = SymbolicLlt::try_new(pattern.as_faer().symbolic(), Side::Lower)
+            .map_err(|e| AnalysisError::Eigen(format!("symbolic factorization: {e:?}")))?;
+        Ok(Shifts { k, m, symbolic })
+    }
+
+    /// The factor of K − σM, `None` when it is not positive definite.
+    fn at(&self, sigma: f64) -> Option<Llt<usize, f64>> {
+        let a = SparseMatrix::combine(1.0, self.k, -sigma, self.m);
+        // `combine` keeps the union pattern, so the symbolic factorization applies.
+        Llt::try_new_with_symbolic(self.symbolic.clone(), a.as_faer(), Side::Lower).ok()
+    }
+
+    /// The factor for the first σ of [`SHIFTS`] that makes K − σM positive definite.
+    fn below_spectrum(&self) -> Result<(Llt<usize, f64>, f64), AnalysisError> {
+        let (k, m) = (self.k, self.m);
+        let rho = k
+            .diagonal()
+            .iter()
+            .zip(m.diagonal())
+            .filter(|(_, mi)| *mi > 0.0)
+            .map(|(ki, mi)| ki.abs() / mi)
+            .fold(0.0, f64::max);
+        let rho = if rho > 0.0 && rho.is_finite() {
+            rho
+        } else {
+            1.0
+        };
+        for s in SHIFTS {
+            let sigma = -s * rho;
+            if let Some(llt) = self.at(sigma) {
+                return Ok((llt, sigma));
             }
         }
-        coeffs.iter_mut().zip(&c).for_each(|(a, b)| *a += b);
-        m.mul_vec(w, mw);
+        Err(AnalysisError::Eigen(format!(
+            "no shift down to σ = {:e} makes K − σM positive definite",
+            -SHIFTS[SHIFTS.len() - 1] * rho
+        )))
     }
+}
+
+/// M-orthonormal basis vectors, column-major in one buffer (grown as vectors are added),
+/// so that the Gram-Schmidt projections are two matrix-vector products.
+struct Basis {
+    n: usize,
+    data: Vec<f64>,
+}
+
+impl Basis {
+    fn new(n: usize, capacity: usize) -> Self {
+        // The whole basis is reserved at once: address space only, as pages become
+        // resident when a vector is written, and no vector is ever moved.
+        Basis {
+            n,
+            data: Vec::with_capacity(n * capacity),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.data.len() / self.n.max(1)
+    }
+
+    fn column(&self, j: usize) -> &[f64] {
+        &self.data[j * self.n..(j + 1) * self.n]
+    }
+
+    fn push(&mut self, w: &[f64]) {
+        self.data.extend_from_slice(w);
+    }
+
+    /// The first `p` columns as a faer view (n × p).
+    fn first(&self, p: usize) -> faer::MatRef<'_, f64> {
+        faer::MatRef::from_column_major_slice(&self.data[..p * self.n], self.n, p)
+    }
+
+    /// Block classical Gram-Schmidt, two passes, of the columns of `w` (n × cols,
+    /// column-major) against the basis columns `start..`: C = Qᵀ(Mw), w −= Q C. `mw` holds
+    /// M w on entry and on return. Returns the summed C (column-major, one column of
+    /// ⟨w, q_i⟩_M per column of w).
+    fn project(&self, start: usize, w: &mut [f64], mw: &mut [f64], m: &SparseMatrix) -> Vec<f64> {
+        let (n, len) = (self.n, self.len());
+        let cols = w.len() / n.max(1);
+        let rows = len - start;
+        let mut total = vec![0.0; rows * cols];
+        if rows == 0 {
+            return total;
+        }
+        let q = faer::MatRef::from_column_major_slice(&self.data[start * n..len * n], n, rows);
+        let mut c = faer::Mat::<f64>::zeros(rows, cols);
+        for _pass in 0..2 {
+            let mwv = faer::MatRef::from_column_major_slice(&mw[..], n, cols);
+            faer::linalg::matmul::matmul(
+                c.as_mut(),
+                faer::Accum::Replace,
+                q.transpose(),
+                mwv,
+                1.0,
+                faer::Par::Seq,
+            );
+            let wv = faer::MatMut::from_column_major_slice_mut(&mut w[..], n, cols);
+            faer::linalg::matmul::matmul(wv, faer::Accum::Add, q, c.as_ref(), -1.0, faer::Par::Seq);
+            for j in 0..cols {
+                for i in 0..rows {
+                    total[j * rows + i] += c[(i, j)];
+                }
+                m.mul_vec(&w[j * n..(j + 1) * n], &mut mw[j * n..(j + 1) * n]);
+            }
+        }
+        total
+    }
+
+    /// M-orthogonalize w against the whole basis (classical Gram-Schmidt, twice) and
+    /// normalize it. Returns (kept, the coefficients ⟨w, q_i⟩_M, the M-norm after
+    /// orthogonalization).
+    fn orthonormalize(
+        &self,
+        w: &mut [f64],
+        m: &SparseMatrix,
+        mw: &mut [f64],
+    ) -> (bool, Vec<f64>, f64) {
+        m.mul_vec(w, mw);
+        let norm0 = dot(w, mw).max(0.0).sqrt();
+        let coeffs = self.project(0, w, mw, m);
+        let (kept, norm) = normalize(w, mw, norm0);
+        (kept, coeffs, norm)
+    }
+}
+
+/// Normalize an orthogonalized w (`mw` = M w) to unit M-norm. Returns (kept, its M-norm
+/// before); `kept` is false when orthogonalization left less than 10⁻¹⁰ of `norm0`, the
+/// norm before it: w lay in the span of the basis to rounding.
+fn normalize(w: &mut [f64], mw: &[f64], norm0: f64) -> (bool, f64) {
     let norm = dot(w, mw).max(0.0).sqrt();
     if norm.is_nan() || norm <= 1e-10 * norm0 || !norm.is_finite() {
-        return (false, coeffs, norm);
+        return (false, norm);
     }
     w.iter_mut().for_each(|v| *v /= norm);
-    (true, coeffs, norm)
+    (true, norm)
 }
 
 /// ω² ascending, the mass-normalized shapes (columns), each pair's backward error.
@@ -296,8 +444,9 @@ fn rayleigh_ritz(
         k.mul_vec(x.column(j).as_slice(), kx.column_mut(j).as_mut_slice());
         m.mul_vec(x.column(j).as_slice(), mx.column_mut(j).as_mut_slice());
     }
-    let kr = x.tr_mul(&kx);
-    let mr = x.tr_mul(&mx);
+    let xv = crate::linalg::real_view(x);
+    let kr = crate::linalg::times(xv.transpose(), crate::linalg::real_view(&kx));
+    let mr = crate::linalg::times(xv.transpose(), crate::linalg::real_view(&mx));
     let kr = (&kr + kr.transpose()) * 0.5;
     let mr = (&mr + mr.transpose()) * 0.5;
     // Reduce the small pencil by Cholesky of Mr, as the dense path does.
@@ -315,14 +464,14 @@ fn rayleigh_ritz(
     order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
     // Φ = X L⁻ᵀ W (ΦᵀMΦ = I).
     let t = linv.transpose() * &eig.eigenvectors;
+    let all = crate::linalg::times(xv, crate::linalg::real_view(&t));
     let mut shapes = DMatrix::<f64>::zeros(n, c);
     let mut omega2 = Vec::with_capacity(c);
     let mut residuals = Vec::with_capacity(c);
     let (mut kp, mut mp) = (vec![0.0; n], vec![0.0; n]);
     let (k_norm, m_norm) = (k.norm_inf(), m.norm_inf());
     for (col, &j) in order.iter().enumerate() {
-        let tj = t.column(j);
-        let mut phi = x * tj;
+        let mut phi = all.column(j).into_owned();
         let dom = phi
             .iter()
             .enumerate()

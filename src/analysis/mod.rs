@@ -367,31 +367,30 @@ pub fn projected_complex_modes(
     let mut complex = complex_modes(reduced)?;
     let k = reduced.dofs();
     let n = sys.dofs();
-    let phi = &normal.shapes;
-    let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
+    let phi = linalg::real_view(&normal.shapes);
+    // The modes' shapes Φ z, real and imaginary parts, for all modes by two products.
+    let z = &complex.vectors;
+    let z_re = DMatrix::from_fn(k, z.ncols(), |i, j| z[(i, j)].re);
+    let z_im = DMatrix::from_fn(k, z.ncols(), |i, j| z[(i, j)].im);
+    let (shapes_re, shapes_im) = (
+        linalg::times(phi, linalg::real_view(&z_re)),
+        linalg::times(phi, linalg::real_view(&z_im)),
+    );
     let mut worst = 0.0f64;
     let (m_norm, f_norm, k_norm) = (sys.m.norm_inf(), sys.f.norm_inf(), sys.k.norm_inf());
     for mode in complex.modes.iter_mut() {
-        let z = complex.vectors.column(mode.column);
-        re.iter_mut().for_each(|v| *v = 0.0);
-        im.iter_mut().for_each(|v| *v = 0.0);
-        for j in 0..k {
-            let zj = z[j];
-            for (i, p) in phi.column(j).iter().enumerate() {
-                re[i] += zj.re * p;
-                im[i] += zj.im * p;
-            }
-        }
+        let (re, im) = (shapes_re.column(mode.column), shapes_im.column(mode.column));
+        let (re, im) = (re.as_slice(), im.as_slice());
         let v: Vec<Complex64> = re
             .iter()
-            .zip(&im)
+            .zip(im)
             .map(|(&a, &b)| Complex64::new(a, b))
             .collect();
         mode.dominant_coordinate = argmax_abs(v.iter().map(|c| c.norm()));
         mode.complexity = complexity(&v);
         let lam = complex.eigenvalues[mode.column];
         let apply = |a: &crate::sparse::SparseMatrix| -> Vec<Complex64> {
-            let (ar, ai) = (a.times(&re), a.times(&im));
+            let (ar, ai) = (a.times(re), a.times(im));
             ar.into_iter()
                 .zip(ai)
                 .map(|(x, y)| Complex64::new(x, y))

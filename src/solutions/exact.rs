@@ -367,19 +367,12 @@ impl Truncated {
         let n = self.shapes.nrows();
         assert_eq!(out.len(), 2 * n, "state length");
         self.reduced.state_at(t, &mut self.z);
-        out.iter_mut().for_each(|v| *v = 0.0);
-        let (q, v) = out.split_at_mut(n);
-        for j in 0..k {
-            let (uj, vj) = (self.z[j], self.z[k + j]);
-            for ((qi, vi), p) in q
-                .iter_mut()
-                .zip(v.iter_mut())
-                .zip(self.shapes.column(j).iter())
-            {
-                *qi += uj * p;
-                *vi += vj * p;
-            }
-        }
+        // [q v] = Φ [u v]: one product (n × k by k × 2), out holding q then v.
+        crate::linalg::product(
+            faer::MatMut::from_column_major_slice_mut(out, n, 2),
+            crate::linalg::real_view(&self.shapes),
+            faer::MatRef::from_column_major_slice(&self.z, k, 2),
+        );
     }
 }
 
