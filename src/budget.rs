@@ -43,10 +43,10 @@ fn request_nonzeros(request: &RunRequest, n: usize) -> usize {
 
 /// Bytes to validate and assemble `request`: [`assembly_bytes`] while the system keeps
 /// dense copies, its non-zeros (and a few vectors of n) above
-/// [`crate::system::DENSE_COPY_MAX_DOFS`], where it is held sparse only.
+/// [`crate::analysis::dense_copy_max_dofs`], where it is held sparse only.
 pub fn request_assembly_bytes(request: &RunRequest) -> usize {
     let n = dofs(request);
-    if n <= crate::system::DENSE_COPY_MAX_DOFS {
+    if n <= crate::analysis::dense_copy_max_dofs(request.modes, n) {
         return assembly_bytes(n);
     }
     request_nonzeros(request, n)

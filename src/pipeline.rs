@@ -237,7 +237,9 @@ pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputEr
     request.check_settings(limits)?;
     // Refused by its estimated memory and time before anything of its size is built.
     crate::budget::admit(&request, limits)?;
-    let assembled = assembly::assemble(&request.model, limits).map_err(InputError::Invalid)?;
+    let dense_max = analysis::dense_copy_max_dofs(request.modes, crate::budget::dofs(&request));
+    let assembled = assembly::assemble_dense_up_to(&request.model, limits, dense_max)
+        .map_err(InputError::Invalid)?;
     let n = assembled.system.dofs();
     if n > limits.max_dofs {
         return Err(InputError::Limit(vec![crate::error::Violation::new(

@@ -74,14 +74,20 @@ impl LinearSystem {
                 sparse.k.to_dense(),
             )
         } else {
-            let empty = || DMatrix::zeros(0, 0);
-            LinearSystem {
-                coordinates,
-                m: empty(),
-                f: empty(),
-                k: empty(),
-                sparse: Some(sparse),
-            }
+            LinearSystem::sparse_only(coordinates, sparse)
+        }
+    }
+
+    /// A system held by its non-zeros only, whatever its size (no dense copies): for a run
+    /// that never needs them (partial modes, sparse direct methods).
+    pub fn sparse_only(coordinates: Vec<String>, sparse: SparseSystem) -> LinearSystem {
+        let empty = || DMatrix::zeros(0, 0);
+        LinearSystem {
+            coordinates,
+            m: empty(),
+            f: empty(),
+            k: empty(),
+            sparse: Some(sparse),
         }
     }
 

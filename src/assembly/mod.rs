@@ -20,9 +20,19 @@ pub struct Assembled {
 
 /// Assemble any model. Violations carry pointers relative to the request (`/model/…`).
 pub fn assemble(model: &Model, limits: &Limits) -> Result<Assembled, Vec<Violation>> {
+    assemble_dense_up_to(model, limits, crate::system::DENSE_COPY_MAX_DOFS)
+}
+
+/// As [`assemble`], a matrices model keeping dense copies only up to `dense_max` DOFs (see
+/// [`crate::analysis::dense_copy_max_dofs`]).
+pub fn assemble_dense_up_to(
+    model: &Model,
+    limits: &Limits,
+    dense_max: usize,
+) -> Result<Assembled, Vec<Violation>> {
     match model {
         Model::Matrices(m) => Ok(Assembled {
-            system: m.to_system("/model", limits.max_dofs)?,
+            system: m.to_system_dense_up_to("/model", limits.max_dofs, dense_max)?,
             excavator: None,
         }),
         Model::Excavator(x) => {

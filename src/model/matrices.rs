@@ -303,7 +303,7 @@ impl MatricesModel {
             }
         }
         c.into_result()?;
-        Ok(LinearSystem::from_sparse(
+        Ok(LinearSystem::sparse_only(
             self.coordinates.clone(),
             SparseSystem { m, f, k },
         ))
@@ -326,6 +326,18 @@ impl MatricesModel {
     /// Check shapes, finiteness, symmetry and definiteness of M; build the system.
     /// `at` is the pointer of the model in the request (e.g. `/model`).
     pub fn to_system(&self, at: &str, max_dofs: usize) -> Result<LinearSystem, Vec<Violation>> {
+        self.to_system_dense_up_to(at, max_dofs, DENSE_COPY_MAX_DOFS)
+    }
+
+    /// As [`MatricesModel::to_system`], with dense copies (and the dense checks) only up to
+    /// `dense_max` DOFs (at most [`DENSE_COPY_MAX_DOFS`]); above, the system is validated
+    /// and held by its non-zeros.
+    pub fn to_system_dense_up_to(
+        &self,
+        at: &str,
+        max_dofs: usize,
+        dense_max: usize,
+    ) -> Result<LinearSystem, Vec<Violation>> {
         let mut c = Checker::default();
         let n = self.coordinates.len();
         if n == 0 {
@@ -356,7 +368,7 @@ impl MatricesModel {
                 );
             }
         }
-        if n > DENSE_COPY_MAX_DOFS {
+        if n > dense_max.min(DENSE_COPY_MAX_DOFS) {
             return self.to_sparse_system(at, n, c);
         }
         let m = self.m.build(&format!("{at}/M"), n, &mut c);
