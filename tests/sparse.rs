@@ -176,6 +176,37 @@ fn a_300_dof_sparse_chain_runs_end_to_end() {
     assert!(diff / scale < 1e-6, "direct vs exact {:e}", diff / scale);
 }
 
+/// A run on the partial path never needs M, F, K densely: above 200 DOF the system is
+/// validated and held by its non-zeros only, and its direct solution is the one the dense
+/// copies gave ("all" modes keep them).
+#[test]
+fn partial_runs_keep_no_dense_copies() {
+    let all: RunRequest = serde_json::from_value(chain(300, 0.1)).expect("parses");
+    let mut partial = chain(300, 0.1);
+    partial["modes"] = json!({"count": 20});
+    let partial: RunRequest = serde_json::from_value(partial).expect("parses");
+    let dense = pipeline::prepare(all, &Limits::default()).expect("valid");
+    let sparse = pipeline::prepare(partial, &Limits::default()).expect("valid");
+    assert!(dense.assembled.system.has_dense());
+    assert!(!sparse.assembled.system.has_dense());
+    assert_eq!(sparse.assembled.system.m.len(), 0, "no n × n copy");
+    let run = |p: &pipeline::Prepared| {
+        let (events, outcome) = pipeline::collect(p, &pipeline::Control::unlimited());
+        assert_eq!(outcome, Outcome::Completed { verdict: None });
+        samples(&events)
+            .into_iter()
+            .map(|(_, _, d)| d.expect("direct samples"))
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (run(&dense), run(&sparse));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        for (u, v) in x.iter().zip(y) {
+            assert!((u - v).abs() <= 1e-12 * u.abs().max(1e-9), "{u} vs {v}");
+        }
+    }
+}
+
 /// Where the time went, checked by what ran, not by how long it took: every stage that did
 /// work has a clock reading, a stage that did not run reads exactly 0, and the stages,
 /// being disjoint intervals inside the run, sum to no more than its wall time.
