@@ -106,13 +106,20 @@ pub const DENSE_MATRICES_MAX_DOFS: usize = 100;
 /// and `shape_by_coordinate` are empty.
 pub const MODE_SHAPES_REPORTED: usize = 50;
 
+/// Systems up to this many coordinates get each reported shape also by coordinate name
+/// (`shape_by_coordinate`); above, only as `shape`, in the coordinate order of the `run`
+/// event (at 20 000 DOF the names would double the `modes` event, 56 MB for 50 shapes).
+pub const SHAPES_BY_NAME_MAX_DOFS: usize = DENSE_MATRICES_MAX_DOFS;
+
 /// A normal mode with its coordinate names. `shape` and `shape_by_coordinate` are given for
-/// the [`MODE_SHAPES_REPORTED`] lowest modes and empty for higher ones.
+/// the [`MODE_SHAPES_REPORTED`] lowest modes and empty for higher ones;
+/// `shape_by_coordinate` only up to [`SHAPES_BY_NAME_MAX_DOFS`] coordinates.
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct NormalModeView {
     #[serde(flatten)]
     pub mode: NormalMode,
-    /// Shape by coordinate name.
+    /// Shape by coordinate name (systems of up to 100 coordinates; empty above, where
+    /// `shape` is in the coordinate order of the `run` event).
     pub shape_by_coordinate: BTreeMap<String, f64>,
     /// Name of the dominant coordinate.
     pub dominant: String,

@@ -533,11 +533,13 @@ impl Prepared {
                     if j >= MODE_SHAPES_REPORTED {
                         mode.shape = Vec::new();
                     }
+                    let by_name = names.len() <= SHAPES_BY_NAME_MAX_DOFS;
                     NormalModeView {
                         shape_by_coordinate: names
                             .iter()
                             .cloned()
                             .zip(mode.shape.iter().copied())
+                            .take(if by_name { names.len() } else { 0 })
                             .collect(),
                         dominant: names[m.dominant_coordinate].clone(),
                         mode,

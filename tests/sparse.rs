@@ -152,7 +152,8 @@ fn a_300_dof_sparse_chain_runs_end_to_end() {
     for (j, m) in modes.normal.iter().enumerate() {
         let expected = if j < MODE_SHAPES_REPORTED { 300 } else { 0 };
         assert_eq!(m.mode.shape.len(), expected, "shape of mode {j}");
-        assert_eq!(m.shape_by_coordinate.len(), expected);
+        // Above 100 DOF the shape is not repeated by name.
+        assert!(m.shape_by_coordinate.is_empty());
     }
 
     let s = summary(&events);
