@@ -32,7 +32,8 @@ pub fn violations<T: JsonSchema + 'static>(bytes: &[u8]) -> Vec<Violation> {
     let mut out = Vec::new();
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let Ok(value) = (Reader {
-        path: String::new(),
+        parent: "",
+        index: None,
         out: &mut out,
     })
     .deserialize(&mut de) else {
@@ -57,7 +58,8 @@ pub fn duplicates(bytes: &[u8]) -> Vec<Violation> {
     let mut out = Vec::new();
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let _ = (Reader {
-        path: String::new(),
+        parent: "",
+        index: None,
         out: &mut out,
     })
     .deserialize(&mut de);
@@ -80,9 +82,21 @@ fn schema_of<T: JsonSchema + 'static>() -> Arc<Value> {
 }
 
 /// Builds a [`Value`] like serde_json does, recording every duplicate key with its pointer.
+/// The pointer is `parent` plus the array index, if any, and is formatted only for the
+/// objects and arrays that need it (not for each of the 10⁵ numbers of a large matrix).
 struct Reader<'a> {
-    path: String,
+    parent: &'a str,
+    index: Option<usize>,
     out: &'a mut Vec<Violation>,
+}
+
+impl Reader<'_> {
+    fn path(&self) -> String {
+        match self.index {
+            Some(i) => format!("{}/{i}", self.parent),
+            None => self.parent.to_string(),
+        }
+    }
 }
 
 impl<'de> DeserializeSeed<'de> for Reader<'_> {
@@ -125,9 +139,11 @@ impl<'de> Visitor<'de> for Reader<'_> {
 
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
         let mut items = Vec::new();
+        let path = self.path();
         loop {
             let seed = Reader {
-                path: format!("{}/{}", self.path, items.len()),
+                parent: &path,
+                index: Some(items.len()),
                 out: &mut *self.out,
             };
             match seq.next_element_seed(seed)? {
@@ -140,10 +156,12 @@ impl<'de> Visitor<'de> for Reader<'_> {
 
     fn visit_map<A: MapAccess<'de>>(self, mut access: A) -> Result<Value, A::Error> {
         let mut map = Map::new();
+        let base = self.path();
         while let Some(key) = access.next_key::<String>()? {
-            let path = format!("{}/{}", self.path, crate::error::pointer_token(&key));
+            let path = format!("{base}/{}", crate::error::pointer_token(&key));
             let value = access.next_value_seed(Reader {
-                path: path.clone(),
+                parent: &path,
+                index: None,
                 out: &mut *self.out,
             })?;
             if map.insert(key.clone(), value).is_some() && self.out.len() < MAX_REPORTED {

@@ -63,7 +63,7 @@ fn run_sparse(
     max_steps: usize,
     on_sample: &mut SampleFn<'_>,
 ) -> Result<DirectStats, SolveError> {
-    let eqn = SparseLinearOde::new(sys, y0).map_err(SolveError::Setup)?;
+    let eqn = SparseLinearOde::new(sys, form, y0).map_err(SolveError::Setup)?;
     let mut problem = OdeBuilder::<FaerSparseMat<f64>>::new()
         .rtol(settings.rtol)
         .atol([settings.atol])

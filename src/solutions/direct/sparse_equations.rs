@@ -4,11 +4,13 @@
 //! builder finds patterns by feeding NaN through the right-hand side, O(n²) time and
 //! memory). The system is linear: f(y) = J y, and the Jacobian is never re-evaluated.
 
+use super::first_order::FirstOrderForm;
 use crate::system::SparseSystem;
 use diffsol::op::OpStatistics;
 use diffsol::{
     ConstantOp, FaerContext, FaerSparseMat, FaerVec, LinearOp, Matrix, NonLinearOp,
     NonLinearOpJacobian, OdeEquations, OdeEquationsRef, Op, ParameterisedOp, UnitCallable, Vector,
+    VectorCommon,
 };
 use faer::sparse::{SparseColMat, SymbolicSparseColMat, Triplet};
 use std::cell::RefCell;
@@ -19,6 +21,9 @@ type V = FaerVec<f64>;
 /// blkdiag(I, M) ẏ = J y for y = [q, q̇].
 pub(super) struct SparseLinearOde {
     nstates: usize,
+    /// The products of f and of the mass by compressed rows (no fill of the output, no
+    /// scatter): what the solver calls once per Newton iteration.
+    form: FirstOrderForm,
     jac: M,
     jac_pattern: SymbolicSparseColMat<usize>,
     mass: M,
@@ -61,7 +66,11 @@ fn matrix(
 }
 
 impl SparseLinearOde {
-    pub(super) fn new(sys: &SparseSystem, y0: &[f64]) -> Result<Self, String> {
+    pub(super) fn new(
+        sys: &SparseSystem,
+        form: &FirstOrderForm,
+        y0: &[f64],
+    ) -> Result<Self, String> {
         let n = sys.dofs();
         let ctx = FaerContext::default();
         let mut jac = Vec::with_capacity(n + sys.k.nnz() + sys.f.nnz());
@@ -75,6 +84,7 @@ impl SparseLinearOde {
         let (mass, mass_pattern) = matrix(2 * n, mass, &ctx)?;
         Ok(SparseLinearOde {
             nstates: 2 * n,
+            form: form.clone(),
             jac,
             jac_pattern,
             mass,
@@ -145,14 +155,18 @@ op!(SparseLinearOde, eqn);
 impl NonLinearOp for Rhs<'_> {
     fn call_inplace(&self, x: &V, _t: f64, y: &mut V) {
         self.0.stats.borrow_mut().increment_call();
-        self.0.jac.gemv(1.0, x, 0.0, y);
+        self.0
+            .form
+            .apply(x.inner().col_as_slice(0), y.inner_mut().col_as_slice_mut(0));
     }
 }
 
 impl NonLinearOpJacobian for Rhs<'_> {
     fn jac_mul_inplace(&self, _x: &V, _t: f64, v: &V, y: &mut V) {
         self.0.stats.borrow_mut().increment_jac_mul();
-        self.0.jac.gemv(1.0, v, 0.0, y);
+        self.0
+            .form
+            .apply(v.inner().col_as_slice(0), y.inner_mut().col_as_slice_mut(0));
     }
     fn jacobian_inplace(&self, _x: &V, _t: f64, y: &mut M) {
         self.0.stats.borrow_mut().increment_matrix();
@@ -165,7 +179,11 @@ impl NonLinearOpJacobian for Rhs<'_> {
 
 impl LinearOp for Mass<'_> {
     fn gemv_inplace(&self, x: &V, _t: f64, beta: f64, y: &mut V) {
-        self.0.mass.gemv(1.0, x, beta, y);
+        self.0.form.mass_apply(
+            x.inner().col_as_slice(0),
+            beta,
+            y.inner_mut().col_as_slice_mut(0),
+        );
     }
     fn matrix_inplace(&self, _t: f64, y: &mut M) {
         y.copy_from(&self.0.mass);
