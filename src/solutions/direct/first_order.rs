@@ -98,24 +98,6 @@ impl FirstOrderForm {
         }
     }
 
-    /// out = blkdiag(I, M) x + β out (the mass operator's product).
-    pub(super) fn mass_apply(&self, x: &[f64], beta: f64, out: &mut [f64]) {
-        let n = self.n;
-        let (xq, xv) = x.split_at(n);
-        let (oq, ov) = out.split_at_mut(n);
-        if beta == 0.0 {
-            oq.copy_from_slice(xq);
-            for (i, o) in ov.iter_mut().enumerate() {
-                *o = self.m.row_dot(i, xv);
-            }
-        } else {
-            oq.iter_mut().zip(xq).for_each(|(o, x)| *o = x + beta * *o);
-            for (i, o) in ov.iter_mut().enumerate() {
-                *o = self.m.row_dot(i, xv) + beta * *o;
-            }
-        }
-    }
-
     /// ẏ at y: [q̇, M⁻¹(−K q − F q̇)]. diffsol starts a mass-matrix problem from f(y) as if
     /// it were ẏ, which is off by M; for a heavy system (M of 100 kg against K of 1e6 N/m)
     /// BDF's first difference is then so wrong that its step shrinks to nothing at t = 0.

@@ -179,7 +179,7 @@ impl NonLinearOpJacobian for Rhs<'_> {
 
 impl LinearOp for Mass<'_> {
     fn gemv_inplace(&self, x: &V, _t: f64, beta: f64, y: &mut V) {
-        self.0.form.mass_apply(
+        self.0.form.mass_gemv(
             x.inner().col_as_slice(0),
             beta,
             y.inner_mut().col_as_slice_mut(0),
