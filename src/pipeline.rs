@@ -533,14 +533,16 @@ impl Prepared {
                     if j >= MODE_SHAPES_REPORTED {
                         mode.shape = Vec::new();
                     }
-                    let by_name = names.len() <= SHAPES_BY_NAME_MAX_DOFS;
                     NormalModeView {
-                        shape_by_coordinate: names
-                            .iter()
-                            .cloned()
-                            .zip(mode.shape.iter().copied())
-                            .take(if by_name { names.len() } else { 0 })
-                            .collect(),
+                        shape_by_coordinate: if names.len() <= SHAPES_BY_NAME_MAX_DOFS {
+                            names
+                                .iter()
+                                .cloned()
+                                .zip(mode.shape.iter().copied())
+                                .collect()
+                        } else {
+                            std::collections::BTreeMap::new()
+                        },
                         dominant: names[m.dominant_coordinate].clone(),
                         mode,
                     }

@@ -36,8 +36,8 @@ pub struct LinearSystem {
     pub f: DMatrix<f64>,
     /// Stiffness matrix K (may be indefinite: a statically unstable pose).
     pub k: DMatrix<f64>,
-    /// The non-zeros of a system held sparse only (more than [`DENSE_COPY_MAX_DOFS`]
-    /// coordinates): `m`, `f` and `k` are then empty (0 × 0). `None` for a dense system.
+    /// The non-zeros of a system held sparse only (see [`LinearSystem::sparse_only`]):
+    /// `m`, `f` and `k` are then empty (0 × 0). `None` for a dense system.
     pub sparse: Option<SparseSystem>,
 }
 
@@ -63,23 +63,9 @@ impl LinearSystem {
         }
     }
 
-    /// A system from its non-zeros: dense copies too up to [`DENSE_COPY_MAX_DOFS`]
-    /// coordinates, the non-zeros only above.
-    pub fn from_sparse(coordinates: Vec<String>, sparse: SparseSystem) -> LinearSystem {
-        if sparse.dofs() <= DENSE_COPY_MAX_DOFS {
-            LinearSystem::dense(
-                coordinates,
-                sparse.m.to_dense(),
-                sparse.f.to_dense(),
-                sparse.k.to_dense(),
-            )
-        } else {
-            LinearSystem::sparse_only(coordinates, sparse)
-        }
-    }
-
-    /// A system held by its non-zeros only, whatever its size (no dense copies): for a run
-    /// that never needs them (partial modes, sparse direct methods).
+    /// A system held by its non-zeros only (no dense copies): above
+    /// [`DENSE_COPY_MAX_DOFS`], or for a run that never needs them (partial modes, sparse
+    /// direct methods; see `analysis::dense_copy_max_dofs`).
     pub fn sparse_only(coordinates: Vec<String>, sparse: SparseSystem) -> LinearSystem {
         let empty = || DMatrix::zeros(0, 0);
         LinearSystem {
@@ -91,7 +77,7 @@ impl LinearSystem {
         }
     }
 
-    /// Whether `m`, `f`, `k` hold the dense matrices (false above [`DENSE_COPY_MAX_DOFS`]).
+    /// Whether `m`, `f`, `k` hold the dense matrices (false for a system held sparse only).
     pub fn has_dense(&self) -> bool {
         self.sparse.is_none()
     }

@@ -212,27 +212,26 @@ impl ClassicalModal {
 /// mode shapes (the columns of `shapes`), summed in the same order for every caller.
 fn superpose(shapes: &DMatrix<f64>, u: impl Iterator<Item = f64>, out: &mut [f64]) {
     let n = out.len();
-    let u: Vec<f64> = u.collect();
-    if n == 0 || u.is_empty() {
-        out.iter_mut().for_each(|v| *v = 0.0);
+    if n >= crate::linalg::PARALLEL_FROM_DOFS {
+        // One faer product (n × k by k × 1): blocked and SIMD, 0.19 → 0.03 s for 101
+        // samples of 50 modes at 20 000 DOF. Small systems keep the loop below, without a
+        // product's dispatch (and this copy of u) per sample.
+        let u: Vec<f64> = u.take(shapes.ncols()).collect();
+        let k = u.len();
+        crate::linalg::product(
+            faer::MatMut::from_column_major_slice_mut(out, n, 1),
+            crate::linalg::real_view(shapes).subcols(0, k),
+            faer::MatRef::from_column_major_slice(&u, k, 1),
+        );
         return;
     }
-    let k = u.len().min(shapes.ncols());
-    if n < crate::linalg::PARALLEL_FROM_DOFS {
-        // A small system: the plain loop, without a product's dispatch per sample.
-        out.iter_mut().for_each(|v| *v = 0.0);
-        for (u, shape) in u.iter().zip(shapes.as_slice().chunks_exact(n)) {
-            for (o, phi) in out.iter_mut().zip(shape) {
-                *o += phi * u;
-            }
+    out.iter_mut().for_each(|v| *v = 0.0);
+    if n == 0 {
+        return;
+    }
+    for (u, shape) in u.zip(shapes.as_slice().chunks_exact(n)) {
+        for (o, phi) in out.iter_mut().zip(shape) {
+            *o += phi * u;
         }
-        return;
     }
-    // One faer product (n × k by k × 1): blocked and SIMD, 0.19 → 0.03 s for 101 samples
-    // of 50 modes at 20 000 DOF.
-    crate::linalg::product(
-        faer::MatMut::from_column_major_slice_mut(out, n, 1),
-        crate::linalg::real_view(shapes).subcols(0, k),
-        faer::MatRef::from_column_major_slice(&u[..k], k, 1),
-    );
 }
