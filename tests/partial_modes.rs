@@ -248,6 +248,26 @@ fn projected_complex_modes_of_proportional_damping_are_exact() {
     let reduced = analysis::projected_system(&normal);
     let complex = analysis::projected_complex_modes(&sparse, &mut normal, &reduced).unwrap();
     assert!(complex.modes.iter().all(|m| m.residual.unwrap() > 0.0));
+    // Projected onto every normal mode, the projection is exact whatever the damping: each
+    // pair's shape (real and imaginary parts) solves the full quadratic eigenproblem to
+    // rounding and is as complex as the dense path's.
+    let sys = chain(40, true, 0.2);
+    let sparse = sys.to_sparse();
+    let mut normal = analysis::lowest_normal_modes(&sparse, 40, &|_| true).unwrap();
+    let reduced = analysis::projected_system(&normal);
+    let complex = analysis::projected_complex_modes(&sparse, &mut normal, &reduced).unwrap();
+    let dense = analysis::complex_modes(&sys).unwrap();
+    for (j, m) in complex.modes.iter().enumerate() {
+        let r = m.residual.unwrap();
+        assert!(r < 1e-10, "pair {j}: residual {r:e}");
+        let d = &dense.modes[j];
+        assert!(
+            (m.complexity - d.complexity).abs() <= 1e-6,
+            "pair {j}: complexity {} vs dense {}",
+            m.complexity,
+            d.complexity
+        );
+    }
 }
 
 #[test]
