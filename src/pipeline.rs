@@ -23,6 +23,8 @@ use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU8, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
+mod direct_feed;
+
 /// Eigenvector condition number above which the exact solution uses the matrix exponential.
 pub const MAX_EIGENVECTOR_CONDITION: f64 = 1e5;
 
@@ -378,8 +380,13 @@ pub struct SampleBatch {
 }
 
 impl SampleBatch {
+    /// Samples a batch of `n` DOFs holds at most.
+    fn capacity_for(n: usize) -> usize {
+        (SAMPLE_BATCH_BYTES / (32 * n.max(1))).clamp(1, SAMPLE_BATCH)
+    }
+
     fn new(n: usize, has_direct: bool) -> Self {
-        let capacity = (SAMPLE_BATCH_BYTES / (32 * n.max(1))).clamp(1, SAMPLE_BATCH);
+        let capacity = Self::capacity_for(n);
         SampleBatch {
             n,
             capacity,
@@ -786,12 +793,52 @@ impl Prepared {
             assembly_s: self.assembly_s,
             ..Timings::default()
         };
-        let analysis = match self.header(control, sink, &mut timings) {
-            Ok(v) => v,
-            Err(outcome) => return outcome,
-        };
+        let req = &self.request;
+        std::thread::scope(|scope| {
+            // The direct integration needs only the system and y0: it runs on a thread of its
+            // own (`direct_feed`). A system analysed in line (milliseconds) is integrated
+            // beside its analysis; a larger one after it, so that a run stopped during a long
+            // analysis is not held up by an integration's step in progress.
+            let start_direct = || {
+                if req.direct.method == DirectMethod::None {
+                    return Direct::None;
+                }
+                direct_feed::start(
+                    scope,
+                    &self.assembled.system,
+                    &self.y0,
+                    &req.direct,
+                    &req.sampling,
+                    self.limits.max_steps,
+                )
+                .map_or(Direct::Inline, Direct::Feed)
+            };
+            let early = self.assembled.system.dofs() <= DETACHED_ANALYSIS_ABOVE_DOFS;
+            let early_direct = early.then(start_direct);
+            let analysis = match self.header(control, sink, &mut timings) {
+                Ok(v) => v,
+                Err(outcome) => return outcome,
+            };
+            let direct = early_direct.unwrap_or_else(start_direct);
+            self.run_nonlinear_beside(control, sink, out, started, timings, analysis, direct)
+        })
+    }
+
+    /// The sample loop, with the nonlinear model's two integrations when the request has
+    /// one.
+    #[allow(clippy::too_many_arguments)]
+    fn run_nonlinear_beside(
+        &self,
+        control: &Control,
+        sink: &mut Sink<'_>,
+        out: SampleOutput<'_, '_>,
+        started: Instant,
+        timings: Timings,
+        analysis: Analysis,
+        direct: Direct<'_>,
+    ) -> Outcome {
         let (Some(model), Some(settings)) = (&self.nonlinear, &self.request.nonlinear) else {
-            return self.stream(control, sink, out, started, timings, analysis, None);
+            return self.stream(control, sink, out, started, timings, analysis, direct, None);
         };
         // The nonlinear model runs twice, at the request's tolerances and 100 × tighter (its
         // cross-check), in step with the linear solutions.
@@ -824,7 +871,16 @@ impl Prepared {
                     acc: NonlinearIndicators::new(setup),
                     elapsed_s: 0.0,
                 };
-                self.stream(control, sink, out, started, timings, analysis, Some(run))
+                self.stream(
+                    control,
+                    sink,
+                    out,
+                    started,
+                    timings,
+                    analysis,
+                    direct,
+                    Some(run),
+                )
             })
         });
         match result {
@@ -858,6 +914,7 @@ impl Prepared {
         started: Instant,
         mut timings: Timings,
         (normal, complex, mut exact): Analysis,
+        direct: Direct<'_>,
         mut nonlinear: Option<NonlinearRun<'_>>,
     ) -> Outcome {
         let sys = &self.assembled.system;
@@ -1013,35 +1070,48 @@ impl Prepared {
             }
         };
 
-        let solver = if has_direct {
-            let result = direct::integrate(
-                sys,
-                &self.y0,
-                &req.direct,
-                &req.sampling,
-                self.limits.max_steps,
-                &mut |k, t, y| on_sample(Some((k, t, Some(y)))),
-            );
-            // What an integration that ended early left buffered comes before its error.
-            let _ = on_sample(None);
-            match result {
-                Ok(stats) => Some(stats),
-                Err(SolveError::Stopped) => None,
-                Err(e) => {
-                    if stop.is_none() && !cancelled {
-                        stop = Some(solve_error_event(&e));
+        // The direct samples drive the loop (from the integration's own thread, or in line
+        // when it has none); without a direct method, the sample grid does.
+        let mut direct_busy_s = None;
+        let direct_result = match direct {
+            Direct::Feed(feed) => {
+                let (result, busy_s) = feed.drain(&mut on_sample);
+                direct_busy_s = Some(busy_s);
+                let _ = on_sample(None);
+                Some(result)
+            }
+            Direct::Inline => {
+                let result = direct::integrate(
+                    sys,
+                    &self.y0,
+                    &req.direct,
+                    &req.sampling,
+                    self.limits.max_steps,
+                    &mut |k, t, y| on_sample(Some((k, t, Some(y)))),
+                );
+                // What an integration that ended early left buffered comes before its error.
+                let _ = on_sample(None);
+                Some(result)
+            }
+            Direct::None => {
+                for k in 0..samples {
+                    if on_sample(Some((k, req.sampling.time(k), None))).is_break() {
+                        break;
                     }
-                    None
                 }
+                let _ = on_sample(None);
+                None
             }
-        } else {
-            for k in 0..samples {
-                if on_sample(Some((k, req.sampling.time(k), None))).is_break() {
-                    break;
+        };
+        let solver = match direct_result {
+            Some(Ok(stats)) => Some(stats),
+            None | Some(Err(SolveError::Stopped)) => None,
+            Some(Err(e)) => {
+                if stop.is_none() && !cancelled {
+                    stop = Some(solve_error_event(&e));
                 }
+                None
             }
-            let _ = on_sample(None);
-            None
         };
         let loop_s = loop_clock.elapsed().as_secs_f64();
         if cancelled {
@@ -1060,10 +1130,12 @@ impl Prepared {
         timings.indicators_s = sample_timings.indicators_s;
         timings.output_s += sample_timings.output_s;
         timings.nonlinear_s = sample_timings.nonlinear_s;
-        timings.direct_s = if has_direct {
-            (loop_s - inside).max(0.0)
-        } else {
-            0.0
+        // On its own thread the integration times itself; in line, it is what the loop
+        // spent beside the other stages.
+        timings.direct_s = match direct_busy_s {
+            Some(s) => s,
+            None if has_direct => (loop_s - inside).max(0.0),
+            None => 0.0,
         };
 
         let ind = indicators.finish();
@@ -1099,6 +1171,16 @@ impl Prepared {
         }
         Outcome::Completed { verdict: passed }
     }
+}
+
+/// Where a run's direct samples come from.
+enum Direct<'s> {
+    /// The run has no direct method.
+    None,
+    /// Integrated on the run's own thread, sample by sample (no thread was to be had).
+    Inline,
+    /// Integrated on a thread of its own.
+    Feed(direct_feed::Feed<'s>),
 }
 
 /// The nonlinear model's two integrations and its indicators, during one run.

@@ -443,3 +443,80 @@ fn static_geometry_and_track_reactions_agree_with_the_statics() {
     );
     assert!((first["near_track_n"].as_f64().unwrap() - near).abs() <= 1e-9 * w);
 }
+
+/// The direct integration runs on a thread of its own and hands its samples over in
+/// chunks: the run's `direct` samples and statistics are the integrator's own, bit for bit,
+/// every one in its place. On the default machine (integrated beside its analysis) and on a
+/// 300-DOF chain on the partial path (integrated after it), 2001 and 501 samples in chunks
+/// of at most 64.
+#[test]
+fn direct_samples_cross_over_from_their_thread_unchanged() {
+    use excavator_dyn::pipeline;
+    use excavator_dyn::solutions::direct;
+    use std::ops::ControlFlow;
+    let chain = {
+        let n = 300;
+        let names: Vec<String> = (0..n).map(|i| format!("x{i}")).collect();
+        let (mut rows, mut cols, mut kv) = (vec![], vec![], vec![]);
+        for i in 0..n {
+            rows.push(i);
+            cols.push(i);
+            kv.push(2e5);
+            if i + 1 < n {
+                rows.extend([i, i + 1]);
+                cols.extend([i + 1, i]);
+                kv.extend([-1e5, -1e5]);
+            }
+        }
+        let diag: Vec<usize> = (0..n).collect();
+        serde_json::json!({
+            "model": {"kind": "matrices", "coordinates": names,
+                "M": {"rows": diag, "cols": diag, "values": vec![50.0; n]},
+                "F": {"rows": diag, "cols": diag, "values": vec![20.0; n]},
+                "K": {"rows": rows, "cols": cols, "values": kv}},
+            "initial": {"velocity": {"x150": 1.0}},
+            "modes": {"count": 10},
+            "sampling": {"t_end_s": 0.5, "interval_s": 0.001}
+        })
+        .to_string()
+    };
+    let default_machine = String::from_utf8(
+        Command::new(env!("CARGO_BIN_EXE_excavator-dyn"))
+            .arg("example")
+            .output()
+            .expect("runs")
+            .stdout,
+    )
+    .expect("utf-8");
+    for request in [default_machine, chain] {
+        let req = excavator_dyn::model::RunRequest::parse(request.as_bytes()).expect("parses");
+        let prepared = pipeline::prepare(req, &Default::default()).expect("valid");
+        let (events, outcome) = pipeline::collect(&prepared, &pipeline::Control::unlimited());
+        assert_eq!(outcome, Outcome::Completed { verdict: None });
+        let n = prepared.coordinates().len();
+        let mut expected = Vec::new();
+        let stats = direct::integrate(
+            &prepared.assembled.system,
+            &prepared.y0,
+            &prepared.request.direct,
+            &prepared.request.sampling,
+            prepared.limits.max_steps,
+            &mut |k, t, y| {
+                assert_eq!(k, expected.len());
+                expected.push((t, y[..n].to_vec()));
+                ControlFlow::Continue(())
+            },
+        )
+        .expect("integrates");
+        let got: Vec<(f64, Vec<f64>)> = events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Sample(s) => Some((s.t, s.direct.clone().expect("direct"))),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(got.len(), prepared.request.sampling.count());
+        assert_eq!(got, expected, "{n} DOF");
+        assert_eq!(summary(&events).solver.as_ref(), Some(&stats), "{n} DOF");
+    }
+}
