@@ -66,19 +66,32 @@ pub fn duplicates(bytes: &[u8]) -> Vec<Violation> {
     out
 }
 
-/// The draft 2020-12 schema of `T`, generated once per type.
+/// The committed `api/request.schema.json`: the draft 2020-12 schema of a run request,
+/// generated from these same types. A command-line run is a process of its own, and
+/// generating the schema took about 1 ms of the default run's 8; reading this copy takes a
+/// tenth of that. `embedded_request_schema_is_the_generated_one` holds it to the types.
+const REQUEST_SCHEMA: &str = include_str!("../../api/request.schema.json");
+
+/// The draft 2020-12 schema of `T`, once per type: the embedded copy for a run request,
+/// generated from the type otherwise.
 fn schema_of<T: JsonSchema + 'static>() -> Arc<Value> {
     static CACHE: OnceLock<Mutex<HashMap<TypeId, Arc<Value>>>> = OnceLock::new();
     let cache = CACHE.get_or_init(Default::default);
     let mut map = cache.lock().unwrap_or_else(|p| p.into_inner());
     Arc::clone(map.entry(TypeId::of::<T>()).or_insert_with(|| {
-        Arc::new(
-            SchemaSettings::draft2020_12()
-                .into_generator()
-                .into_root_schema_for::<T>()
-                .to_value(),
-        )
+        let embedded = (TypeId::of::<T>() == TypeId::of::<super::RunRequest>())
+            .then(|| serde_json::from_str(REQUEST_SCHEMA).ok())
+            .flatten();
+        Arc::new(embedded.unwrap_or_else(generated::<T>))
     }))
+}
+
+/// The draft 2020-12 schema of `T`, from the type.
+fn generated<T: JsonSchema>() -> Value {
+    SchemaSettings::draft2020_12()
+        .into_generator()
+        .into_root_schema_for::<T>()
+        .to_value()
 }
 
 /// Builds a [`Value`] like serde_json does, recording every duplicate key with its pointer.
@@ -337,6 +350,16 @@ mod tests {
     }
 
     const MODEL: &str = r#"{"kind":"matrices","coordinates":["x"],"M":[[1]],"F":[[0]],"K":[[1]]}"#;
+
+    /// The embedded copy the check reads is the schema the types generate (regenerate
+    /// `api/` with `UPDATE_API=1 cargo test --release --test service
+    /// committed_api_documents_are_current` when this fails).
+    #[test]
+    fn embedded_request_schema_is_the_generated_one() {
+        let embedded: Value = serde_json::from_str(REQUEST_SCHEMA).expect("the copy is JSON");
+        assert_eq!(embedded, generated::<RunRequest>());
+        assert_eq!(*schema_of::<RunRequest>(), embedded);
+    }
 
     #[test]
     fn arrays_in_place_of_objects_and_duplicate_keys_are_named() {

@@ -11,6 +11,7 @@
 
 mod adaptive;
 mod block_lu;
+mod dense_block_lu;
 mod first_order;
 mod flush;
 mod generalized_alpha;

@@ -10,6 +10,7 @@
 //! factorization at n = 2000 (docs/model.md §7.6).
 
 use super::block_lu::BlockSchurLu;
+use super::dense_block_lu::DenseBlockLu;
 use super::first_order::FirstOrderForm;
 use super::sparse_equations::SparseLinearOde;
 use super::{DirectStats, SampleFn, SampleSink};
@@ -18,8 +19,9 @@ use crate::solutions::SolveError;
 use crate::system::{LinearSystem, SparseSystem};
 use diffsol::error::OdeSolverError;
 use diffsol::{
-    DiffsolError, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeEquations,
+    DiffsolError, FaerSparseMat, FaerVec, NalgebraMat, NalgebraVec, OdeBuilder, OdeEquations,
     OdeSolverMethod, OdeSolverProblem, OdeSolverState, OdeSolverStopReason, Op, Tableau, Vector,
+    VectorCommon,
 };
 
 /// From this many states on, a sparse enough system goes to the sparse backend: below it a
@@ -206,7 +208,7 @@ macro_rules! backend_runner {
 backend_runner!(
     run_dense,
     NalgebraMat<f64>,
-    NalgebraLU<f64>,
+    DenseBlockLu,
     "dense-nalgebra-lu"
 );
 
@@ -228,6 +230,24 @@ fn start_from_true_rate<V, S>(
     *s.h = form.initial_step(y0, &rate, settings.rtol, settings.atol, order);
 }
 
+/// A state's values in place (diffsol's `Vector` only copies them out, which per step and
+/// per sample was an allocation each). The states here are never batched: one column.
+pub(super) trait Values: Vector<T = f64> {
+    fn values(&self) -> &[f64];
+}
+
+impl Values for NalgebraVec<f64> {
+    fn values(&self) -> &[f64] {
+        self.inner().as_slice()
+    }
+}
+
+impl Values for FaerVec<f64> {
+    fn values(&self) -> &[f64] {
+        self.inner().col_as_slice(0)
+    }
+}
+
 /// Step the solver to the last sample, emitting every sample it passes (interpolated by the
 /// method's own dense output), and collect the statistics (also on failure, for the log).
 fn drive<'a, Eqn, S>(
@@ -241,6 +261,7 @@ fn drive<'a, Eqn, S>(
 ) -> Result<(), SolveError>
 where
     Eqn: OdeEquations<T = f64> + 'a,
+    Eqn::V: Values,
     S: OdeSolverMethod<'a, Eqn>,
 {
     let count = sampling.count();
@@ -280,8 +301,11 @@ fn step_loop<'a, Eqn, S>(
 ) -> Result<(), SolveError>
 where
     Eqn: OdeEquations<T = f64> + 'a,
+    Eqn::V: Values,
     S: OdeSolverMethod<'a, Eqn>,
 {
+    // The interpolated sample, written in place.
+    let mut at_sample = solver.state().y.clone();
     loop {
         let reason = solver.step().map_err(|e| {
             let t = solver.state().t;
@@ -292,7 +316,7 @@ where
                         t: time,
                     }
                 }
-                _ if !all_finite(&solver.state().y.clone_as_vec()) => SolveError::NonFinite { t },
+                _ if !all_finite(solver.state().y.values()) => SolveError::NonFinite { t },
                 other => SolveError::Integrator {
                     t,
                     message: other.to_string(),
@@ -301,7 +325,7 @@ where
         })?;
         let state = solver.state();
         let t_now = state.t;
-        if !all_finite(&state.y.clone_as_vec()) {
+        if !all_finite(state.y.values()) {
             return Err(SolveError::NonFinite { t: t_now });
         }
         let reached_end = matches!(reason, OdeSolverStopReason::TstopReached);
@@ -310,18 +334,17 @@ where
             if t_k > t_now && !reached_end {
                 break;
             }
-            let y = if t_k >= t_now {
-                solver.state().y.clone_as_vec()
+            if t_k >= t_now {
+                sink.emit(t_k, solver.state().y.values())?;
             } else {
                 solver
-                    .interpolate(t_k)
+                    .interpolate_inplace(t_k, &mut at_sample)
                     .map_err(|e| SolveError::Integrator {
                         t: t_k,
                         message: format!("interpolation: {e}"),
-                    })?
-                    .clone_as_vec()
-            };
-            sink.emit(t_k, &y)?;
+                    })?;
+                sink.emit(t_k, at_sample.values())?;
+            }
         }
         if sink.done() {
             return Ok(());

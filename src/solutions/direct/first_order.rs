@@ -55,6 +55,41 @@ impl Csr {
     }
 }
 
+/// Systems of at most this many DOFs also hold their rows dense: the rhs and the mass then
+/// run over contiguous rows with no column indices (the default machine's direct
+/// integration applies them some 8 000 times).
+const DENSE_ROWS_MAX_DOFS: usize = 64;
+
+/// Row-major copies of a small system's operators.
+#[derive(Debug, Clone)]
+struct DenseRows {
+    /// [K F], n × 2n: row i dotted with y = [q, q̇] is (K q + F q̇)_i.
+    kf: Vec<f64>,
+    /// M, n × n.
+    m: Vec<f64>,
+}
+
+impl DenseRows {
+    fn new(n: usize, m: &Csr, f: &Csr, k: &Csr) -> DenseRows {
+        let (mut kf, mut md) = (vec![0.0; 2 * n * n], vec![0.0; n * n]);
+        let scatter = |a: &Csr, out: &mut [f64], width: usize, offset: usize| {
+            for i in 0..n {
+                for e in a.row_start[i]..a.row_start[i + 1] {
+                    out[width * i + offset + a.cols[e]] += a.vals[e];
+                }
+            }
+        };
+        scatter(k, &mut kf, 2 * n, 0);
+        scatter(f, &mut kf, 2 * n, n);
+        scatter(m, &mut md, n, 0);
+        DenseRows { kf, m: md }
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(a, b)| a * b).sum()
+}
+
 /// The operators of the first-order form, shared by the rhs, its Jacobian and the mass.
 #[derive(Debug, Clone)]
 pub(super) struct FirstOrderForm {
@@ -62,16 +97,20 @@ pub(super) struct FirstOrderForm {
     m: Csr,
     f: Csr,
     k: Csr,
+    /// Up to [`DENSE_ROWS_MAX_DOFS`].
+    dense: Option<DenseRows>,
 }
 
 impl FirstOrderForm {
     pub(super) fn new(sys: &SparseSystem) -> FirstOrderForm {
-        FirstOrderForm {
-            n: sys.dofs(),
-            m: Csr::from_sparse(&sys.m),
-            f: Csr::from_sparse(&sys.f),
-            k: Csr::from_sparse(&sys.k),
-        }
+        let n = sys.dofs();
+        let (m, f, k) = (
+            Csr::from_sparse(&sys.m),
+            Csr::from_sparse(&sys.f),
+            Csr::from_sparse(&sys.k),
+        );
+        let dense = (n <= DENSE_ROWS_MAX_DOFS).then(|| DenseRows::new(n, &m, &f, &k));
+        FirstOrderForm { n, m, f, k, dense }
     }
 
     /// Number of states 2n.
@@ -93,6 +132,12 @@ impl FirstOrderForm {
         let (xq, xv) = x.split_at(n);
         let (oq, ov) = out.split_at_mut(n);
         oq.copy_from_slice(xv);
+        if let Some(d) = &self.dense {
+            for (o, row) in ov.iter_mut().zip(d.kf.chunks_exact(2 * n)) {
+                *o = -dot(row, x);
+            }
+            return;
+        }
         for (i, o) in ov.iter_mut().enumerate() {
             *o = -self.k.row_dot(i, xq) - self.f.row_dot(i, xv);
         }
@@ -119,7 +164,6 @@ impl FirstOrderForm {
                     .map_or(1.0, |(_, &v)| if v > 0.0 { v } else { 1.0 })
             })
             .collect();
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         let b_norm = dot(&b, &b).sqrt();
         let mut x: Vec<f64> = b.iter().zip(&diag).map(|(b, d)| b / d).collect();
         if b_norm == 0.0 {
@@ -203,18 +247,22 @@ impl FirstOrderForm {
         let n = self.n;
         let (vq, vv) = v.split_at(n);
         let (oq, ov) = out.split_at_mut(n);
+        let m_row = |i: usize| match &self.dense {
+            Some(d) => dot(&d.m[n * i..n * (i + 1)], vv),
+            None => self.m.row_dot(i, vv),
+        };
         // β = 0 must overwrite rather than scale: `out` may hold anything, NaN included.
         if beta == 0.0 {
             oq.copy_from_slice(vq);
             for (i, o) in ov.iter_mut().enumerate() {
-                *o = self.m.row_dot(i, vv);
+                *o = m_row(i);
             }
         } else {
             for (o, &x) in oq.iter_mut().zip(vq) {
                 *o = x + beta * *o;
             }
             for (i, o) in ov.iter_mut().enumerate() {
-                *o = self.m.row_dot(i, vv) + beta * *o;
+                *o = m_row(i) + beta * *o;
             }
         }
     }

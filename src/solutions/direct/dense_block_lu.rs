@@ -1,0 +1,304 @@
+//! The dense Newton matrix solved by block elimination: [`super::block_lu`]'s method for
+//! the small systems that the dense backend integrates.
+//!
+//! N = [[I, −c I], [N₂₁, N₂₂]] (N₂₁ = c K, N₂₂ = M + c F) is solved through its n × n Schur
+//! complement S = N₂₂ + c N₂₁ = M + c F + c² K:
+//!
+//!   S x₂ = b₂ − N₂₁ b₁,   x₁ = b₁ + c x₂     (Nᵀ: Sᵀ x₂ = b₂ + c b₁, x₁ = b₁ − N₂₁ᵀ x₂).
+//!
+//! S is factorized by diffsol's own dense LU (partial pivoting), the one that factorized the
+//! whole 2n × 2n N before: an eighth of the factorization's work and a quarter of each
+//! solve's, and the Newton solve was the largest part of the default run's direct
+//! integration. A matrix not of the block form (checked exactly, on every matrix handed
+//! over) is factorized whole, as before.
+
+use diffsol::{
+    Matrix, MatrixCommon, NalgebraContext, NalgebraLU, NalgebraMat, NalgebraVec, Vector,
+    VectorCommon,
+};
+use diffsol_la::error::LinearSolverError;
+use diffsol_la::{Context, LaError, LinearOp, LinearSolver};
+use std::cell::RefCell;
+
+type M = NalgebraMat<f64>;
+type V = NalgebraVec<f64>;
+
+/// A matrix as an operator, for diffsol's LU to take S.
+struct Fixed<'a>(&'a M);
+
+impl LinearOp for Fixed<'_> {
+    type T = f64;
+    type V = V;
+    type M = M;
+    type C = NalgebraContext;
+    fn nrows(&self) -> usize {
+        self.0.nrows()
+    }
+    fn ncols(&self) -> usize {
+        self.0.ncols()
+    }
+    fn context(&self) -> &NalgebraContext {
+        self.0.context()
+    }
+    fn matrix_inplace(&self, y: &mut M) {
+        y.copy_from(self.0);
+    }
+}
+
+/// The block elimination's state: N's last values, S, its LU, and N₂₁ for the solves.
+struct Block {
+    n: usize,
+    a: M,
+    s: M,
+    s_lu: NalgebraLU<f64>,
+    n21: M,
+    c: f64,
+    /// The right-hand side of the S solve.
+    rhs: RefCell<V>,
+}
+
+impl Block {
+    fn new(order: usize, ctx: NalgebraContext) -> Option<Block> {
+        if order == 0 || order % 2 != 0 || ctx.nbatch() != 1 {
+            return None;
+        }
+        let n = order / 2;
+        let s = M::zeros(n, n, ctx);
+        let mut s_lu = NalgebraLU::default();
+        s_lu.set_sparsity(&Fixed(&s));
+        Some(Block {
+            n,
+            a: M::zeros(order, order, ctx),
+            n21: M::zeros(n, n, ctx),
+            s,
+            s_lu,
+            c: 0.0,
+            rhs: RefCell::new(V::zeros(n, ctx)),
+        })
+    }
+
+    /// Take N's values (already in `a`): if they have the block form, form S and factorize
+    /// it (`true`); `false` if they do not.
+    fn factorize(&mut self) -> bool {
+        let n = self.n;
+        let a = self.a.inner();
+        let c = -a[(0, n)];
+        for j in 0..n {
+            for i in 0..n {
+                let (n11, n12) = if i == j { (1.0, -c) } else { (0.0, 0.0) };
+                if a[(i, j)] != n11 || a[(i, n + j)] != n12 {
+                    return false;
+                }
+            }
+        }
+        self.c = c;
+        let (s, n21) = (self.s.inner_mut(), self.n21.inner_mut());
+        for j in 0..n {
+            for i in 0..n {
+                let v21 = a[(n + i, j)];
+                n21[(i, j)] = v21;
+                s[(i, j)] = a[(n + i, n + j)] + c * v21;
+            }
+        }
+        self.s_lu.set_linearisation(&Fixed(&self.s));
+        true
+    }
+
+    /// x ← N⁻¹ x (or N⁻ᵀ x).
+    fn solve(&self, x: &mut [f64], transpose: bool) -> Result<(), LaError> {
+        let (n, c) = (self.n, self.c);
+        let (x1, x2) = x.split_at_mut(n);
+        // N₂₁ by columns (column-major storage).
+        let n21 = self.n21.inner().as_slice().chunks_exact(n);
+        let mut rhs = self.rhs.borrow_mut();
+        {
+            let r = rhs.inner_mut().as_mut_slice();
+            if transpose {
+                for ((r, &b2), &b1) in r.iter_mut().zip(x2.iter()).zip(x1.iter()) {
+                    *r = b2 + c * b1;
+                }
+            } else {
+                r.copy_from_slice(x2);
+                for (col, &b1) in n21.clone().zip(x1.iter()) {
+                    for (r, &v) in r.iter_mut().zip(col) {
+                        *r -= v * b1;
+                    }
+                }
+            }
+        }
+        if transpose {
+            self.s_lu.solve_transpose_in_place(&mut rhs)?;
+        } else {
+            self.s_lu.solve_in_place(&mut rhs)?;
+        }
+        x2.copy_from_slice(rhs.inner().as_slice());
+        if transpose {
+            for (col, x1j) in n21.zip(x1.iter_mut()) {
+                let dot: f64 = col.iter().zip(x2.iter()).map(|(v, x)| v * x).sum();
+                *x1j -= dot;
+            }
+        } else {
+            for (x1, &x2) in x1.iter_mut().zip(x2.iter()) {
+                *x1 += c * x2;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Dense LU of the Schur complement of N's first block (see the module docs).
+#[derive(Default)]
+pub struct DenseBlockLu {
+    /// `None` for a matrix of odd order or batched states (then `full` serves).
+    block: Option<Block>,
+    /// Whether the last matrix had the block form.
+    block_active: bool,
+    /// diffsol's LU of the whole N, for matrices not of the block form.
+    full: Option<NalgebraLU<f64>>,
+}
+
+impl DenseBlockLu {
+    /// Whether the last matrix was solved by block elimination (for tests).
+    #[cfg(test)]
+    fn used_block(&self) -> bool {
+        self.block_active
+    }
+
+    fn full_solver<C: LinearOp<T = f64, V = V, M = M, C = NalgebraContext>>(
+        &mut self,
+        op: &C,
+    ) -> &mut NalgebraLU<f64> {
+        self.full.get_or_insert_with(|| {
+            let mut lu = NalgebraLU::default();
+            lu.set_sparsity(op);
+            lu
+        })
+    }
+
+    fn solve_impl(&self, x: &mut V, transpose: bool) -> Result<(), LaError> {
+        match (&self.block, &self.full) {
+            (Some(block), _) if self.block_active => {
+                if x.inner().nrows() != 2 * block.n || x.inner().ncols() != 1 {
+                    return Err(LaError::LinearSolverError(LinearSolverError::LuSolveFailed));
+                }
+                block.solve(x.inner_mut().as_mut_slice(), transpose)
+            }
+            (_, Some(full)) if transpose => full.solve_transpose_in_place(x),
+            (_, Some(full)) => full.solve_in_place(x),
+            _ => Err(LaError::LinearSolverError(
+                LinearSolverError::LuNotInitialized,
+            )),
+        }
+    }
+}
+
+impl LinearSolver<M> for DenseBlockLu {
+    fn set_sparsity<C: LinearOp<T = f64, V = V, M = M, C = NalgebraContext>>(&mut self, op: &C) {
+        self.block = (op.nrows() == op.ncols())
+            .then(|| Block::new(op.nrows(), *op.context()))
+            .flatten();
+        self.full = None;
+        self.block_active = false;
+    }
+
+    fn set_linearisation<C: LinearOp<T = f64, V = V, M = M, C = NalgebraContext>>(
+        &mut self,
+        op: &C,
+    ) {
+        if let Some(block) = self.block.as_mut() {
+            op.matrix_inplace(&mut block.a);
+            if block.factorize() {
+                self.block_active = true;
+                return;
+            }
+        }
+        self.block_active = false;
+        self.full_solver(op).set_linearisation(op);
+    }
+
+    fn solve_in_place(&self, x: &mut V) -> Result<(), LaError> {
+        self.solve_impl(x, false)
+    }
+
+    fn solve_transpose_in_place(&self, x: &mut V) -> Result<(), LaError> {
+        self.solve_impl(x, true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diffsol::Vector;
+    use nalgebra::{DMatrix, DVector};
+
+    /// N = [[I, −cI], [cK, M + cF]] for a coupled 3-DOF system with non-symmetric F.
+    fn newton(c: f64) -> DMatrix<f64> {
+        let m = DMatrix::from_row_slice(3, 3, &[2.0, 0.5, 0.0, 0.5, 1.0, 0.1, 0.0, 0.1, 3.0]);
+        let f = DMatrix::from_row_slice(3, 3, &[0.3, -0.2, 0.0, 0.1, 0.2, 0.0, 0.0, 0.4, 0.1]);
+        let k = DMatrix::from_row_slice(3, 3, &[5.0, -2.0, 0.0, -2.0, 3.0, -1.0, 0.0, -1.0, 1.0]);
+        let mut a = DMatrix::zeros(6, 6);
+        for i in 0..3 {
+            a[(i, i)] = 1.0;
+            a[(i, 3 + i)] = -c;
+        }
+        a.view_mut((3, 0), (3, 3)).copy_from(&(k * c));
+        a.view_mut((3, 3), (3, 3)).copy_from(&(m + f * c));
+        a
+    }
+
+    fn mat(a: &DMatrix<f64>) -> M {
+        let ctx = NalgebraContext::default();
+        let mut m = M::zeros(a.nrows(), a.ncols(), ctx);
+        m.inner_mut().copy_from(a);
+        m
+    }
+
+    fn check(solver: &DenseBlockLu, a: &DMatrix<f64>) {
+        let b = DVector::from_vec(vec![1.0, -2.0, 0.5, 3.0, 0.0, -1.5]);
+        for transpose in [false, true] {
+            let mut x = V::from_slice(b.as_slice(), NalgebraContext::default());
+            if transpose {
+                solver.solve_transpose_in_place(&mut x).unwrap();
+            } else {
+                solver.solve_in_place(&mut x).unwrap();
+            }
+            let x = DVector::from_vec(x.clone_as_vec());
+            let r = if transpose {
+                a.transpose() * &x
+            } else {
+                a * &x
+            } - &b;
+            assert!(r.amax() < 1e-12, "transpose {transpose}: residual {r}");
+        }
+    }
+
+    #[test]
+    fn block_elimination_solves_the_newton_matrix() {
+        let mut solver = DenseBlockLu::default();
+        solver.set_sparsity(&Fixed(&mat(&newton(0.01))));
+        for c in [0.01, 0.37, 2.0] {
+            let a = newton(c);
+            solver.set_linearisation(&Fixed(&mat(&a)));
+            assert!(solver.used_block());
+            check(&solver, &a);
+        }
+    }
+
+    #[test]
+    fn a_matrix_without_the_block_form_is_factorized_whole() {
+        let mut solver = DenseBlockLu::default();
+        let a = newton(0.2);
+        solver.set_sparsity(&Fixed(&mat(&a)));
+        for (i, j) in [(0, 1), (2, 2), (1, 4)] {
+            let mut b = a.clone();
+            b[(i, j)] += 0.25;
+            solver.set_linearisation(&Fixed(&mat(&b)));
+            assert!(!solver.used_block(), "({i}, {j})");
+            check(&solver, &b);
+        }
+        // And back to the block form.
+        solver.set_linearisation(&Fixed(&mat(&a)));
+        assert!(solver.used_block());
+        check(&solver, &a);
+    }
+}
