@@ -796,9 +796,10 @@ impl Prepared {
         let req = &self.request;
         std::thread::scope(|scope| {
             // The direct integration needs only the system and y0: it runs on a thread of its
-            // own (`direct_feed`). A system analysed in line (milliseconds) is integrated
-            // beside its analysis; a larger one after it, so that a run stopped during a long
-            // analysis is not held up by an integration's step in progress.
+            // own (`direct_feed`), beside the analysis, except after the dense analysis that
+            // runs detached (above 64 DOF, every mode): a run stopped during that one is
+            // released at once (`analyse_detached`), and is not to wait for the integration's
+            // step in progress, a dense factorization of seconds at 2000 DOF.
             let start_direct = || {
                 if req.direct.method == DirectMethod::None {
                     return Direct::None;
@@ -813,7 +814,12 @@ impl Prepared {
                 )
                 .map_or(Direct::Inline, Direct::Feed)
             };
-            let early = self.assembled.system.dofs() <= DETACHED_ANALYSIS_ABOVE_DOFS;
+            let n = self.assembled.system.dofs();
+            let early = n <= DETACHED_ANALYSIS_ABOVE_DOFS
+                || matches!(
+                    analysis::modes_plan(req.modes, n),
+                    analysis::ModesPlan::Lowest(_)
+                );
             let early_direct = early.then(start_direct);
             let analysis = match self.header(control, sink, &mut timings) {
                 Ok(v) => v,
