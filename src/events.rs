@@ -446,8 +446,9 @@ pub struct SummaryEvent {
 }
 
 /// Wall-clock seconds per stage of one run (the profile of a request at the stage level).
-/// The samples are produced in one loop driven by the direct integrator: `direct_s` is that
-/// loop's time less what the other stages spent inside it.
+/// The direct integration runs on a thread of its own, beside the analysis and the sample
+/// loop: `direct_s` is its computing time (its waits for the loop not counted), so the
+/// stages can add up to more than `wall_time_s`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, JsonSchema)]
 pub struct Timings {
     /// Validation and assembly of M, F, K (before the stream starts).
@@ -462,7 +463,7 @@ pub struct Timings {
     pub exact_sampling_s: f64,
     /// The classical modal superposition (eq. 18) at every sample.
     pub classical_s: f64,
-    /// The direct implicit integration.
+    /// The direct implicit integration (on its own thread, overlapping the others).
     pub direct_s: f64,
     /// Indicators (peaks, RMS, periods, reactions) at every sample.
     pub indicators_s: f64,

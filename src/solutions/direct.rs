@@ -15,6 +15,8 @@ mod dense_block_lu;
 mod first_order;
 mod flush;
 mod generalized_alpha;
+#[cfg(test)]
+mod newton_fixture;
 mod sparse_equations;
 
 use super::SolveError;

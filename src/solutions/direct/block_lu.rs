@@ -349,33 +349,10 @@ impl LinearSolver<M> for BlockSchurLu {
 
 #[cfg(test)]
 mod tests {
+    use super::super::dense_block_lu::Fixed;
+    use super::super::newton_fixture::{assert_solves, newton};
     use super::*;
-    use nalgebra::{DMatrix, DVector};
-
-    /// A LinearOp holding a fixed matrix.
-    struct Fixed(M);
-
-    impl LinearOp for Fixed {
-        type T = f64;
-        type V = V;
-        type M = M;
-        type C = FaerContext;
-        fn nrows(&self) -> usize {
-            self.0.nrows()
-        }
-        fn ncols(&self) -> usize {
-            self.0.ncols()
-        }
-        fn context(&self) -> &FaerContext {
-            self.0.context()
-        }
-        fn matrix_inplace(&self, y: &mut M) {
-            y.copy_from(&self.0);
-        }
-        fn sparsity(&self) -> Option<SymbolicSparseColMat<usize>> {
-            Some(self.0.inner()[0].symbolic().to_owned().unwrap())
-        }
-    }
+    use nalgebra::DMatrix;
 
     fn sparse(a: &DMatrix<f64>, keep: impl Fn(usize, usize) -> bool) -> M {
         let mut idx = Vec::new();
@@ -391,49 +368,18 @@ mod tests {
         M::try_from_triplets(a.nrows(), a.ncols(), idx, val, FaerContext::default()).unwrap()
     }
 
-    /// N = [[I, −cI], [cK, M + cF]] for a coupled 3-DOF system with non-symmetric F.
-    fn newton(c: f64) -> DMatrix<f64> {
-        let m = DMatrix::from_row_slice(3, 3, &[2.0, 0.5, 0.0, 0.5, 1.0, 0.1, 0.0, 0.1, 3.0]);
-        let f = DMatrix::from_row_slice(3, 3, &[0.3, -0.2, 0.0, 0.1, 0.2, 0.0, 0.0, 0.4, 0.1]);
-        let k = DMatrix::from_row_slice(3, 3, &[5.0, -2.0, 0.0, -2.0, 3.0, -1.0, 0.0, -1.0, 1.0]);
-        let mut a = DMatrix::zeros(6, 6);
-        for i in 0..3 {
-            a[(i, i)] = 1.0;
-            a[(i, 3 + i)] = -c;
-        }
-        a.view_mut((3, 0), (3, 3)).copy_from(&(k * c));
-        a.view_mut((3, 3), (3, 3)).copy_from(&(m + f * c));
-        a
-    }
-
     fn check(solver: &BlockSchurLu, a: &DMatrix<f64>) {
-        let b = DVector::from_vec(vec![1.0, -2.0, 0.5, 3.0, 0.0, -1.5]);
-        let ctx = FaerContext::default();
-        for transpose in [false, true] {
-            let mut x = V::from_slice(b.as_slice(), ctx);
-            if transpose {
-                solver.solve_transpose_in_place(&mut x).unwrap();
-            } else {
-                solver.solve_in_place(&mut x).unwrap();
-            }
-            let x = DVector::from_vec(x.clone_as_vec());
-            let r = if transpose {
-                a.transpose() * &x
-            } else {
-                a * &x
-            } - &b;
-            assert!(r.amax() < 1e-12, "transpose {transpose}: residual {r}");
-        }
+        assert_solves::<M, _>(solver, a, FaerContext::default());
     }
 
     #[test]
     fn block_elimination_solves_the_newton_matrix() {
         let mut solver = BlockSchurLu::default();
         let a = newton(0.01);
-        solver.set_sparsity(&Fixed(sparse(&a, |_, _| false)));
+        solver.set_sparsity(&Fixed(&sparse(&a, |_, _| false)));
         for c in [0.01, 0.37, 2.0] {
             let a = newton(c);
-            solver.set_linearisation(&Fixed(sparse(&a, |_, _| false)));
+            solver.set_linearisation(&Fixed(&sparse(&a, |_, _| false)));
             assert!(solver.used_block());
             check(&solver, &a);
         }
@@ -446,13 +392,13 @@ mod tests {
         let keep = |i: usize, j: usize| i == 0 && j == 1;
         let a = newton(0.2);
         let mut solver = BlockSchurLu::default();
-        solver.set_sparsity(&Fixed(sparse(&a, keep)));
-        solver.set_linearisation(&Fixed(sparse(&a, keep)));
+        solver.set_sparsity(&Fixed(&sparse(&a, keep)));
+        solver.set_linearisation(&Fixed(&sparse(&a, keep)));
         assert!(solver.used_block());
         check(&solver, &a);
         let mut b = a.clone();
         b[(0, 1)] = 0.25;
-        solver.set_linearisation(&Fixed(sparse(&b, keep)));
+        solver.set_linearisation(&Fixed(&sparse(&b, keep)));
         assert!(!solver.used_block());
         check(&solver, &b);
         // And a pattern without N₁₂'s diagonal has no block form at all.
@@ -460,8 +406,8 @@ mod tests {
         d[(2, 5)] = 0.0;
         d[(2, 2)] = 4.0;
         let mut solver = BlockSchurLu::default();
-        solver.set_sparsity(&Fixed(sparse(&d, |_, _| false)));
-        solver.set_linearisation(&Fixed(sparse(&d, |_, _| false)));
+        solver.set_sparsity(&Fixed(&sparse(&d, |_, _| false)));
+        solver.set_linearisation(&Fixed(&sparse(&d, |_, _| false)));
         assert!(!solver.used_block());
         check(&solver, &d);
     }

@@ -23,25 +23,31 @@ use std::cell::RefCell;
 type M = NalgebraMat<f64>;
 type V = NalgebraVec<f64>;
 
-/// A matrix as an operator, for diffsol's LU to take S.
-struct Fixed<'a>(&'a M);
+/// A matrix as an operator, for diffsol's LU to take S (and the block eliminations' tests
+/// their matrices).
+pub(super) struct Fixed<'a, A>(pub(super) &'a A);
 
-impl LinearOp for Fixed<'_> {
-    type T = f64;
-    type V = V;
-    type M = M;
-    type C = NalgebraContext;
+impl<A: Matrix> LinearOp for Fixed<'_, A> {
+    type T = A::T;
+    type V = A::V;
+    type M = A;
+    type C = A::C;
     fn nrows(&self) -> usize {
         self.0.nrows()
     }
     fn ncols(&self) -> usize {
         self.0.ncols()
     }
-    fn context(&self) -> &NalgebraContext {
+    fn context(&self) -> &A::C {
         self.0.context()
     }
-    fn matrix_inplace(&self, y: &mut M) {
+    fn matrix_inplace(&self, y: &mut A) {
         y.copy_from(self.0);
+    }
+    fn sparsity(&self) -> Option<A::Sparsity> {
+        self.0
+            .sparsity()
+            .map(|s| diffsol_la::MatrixSparsityRef::to_owned(&s))
     }
 }
 
@@ -227,24 +233,9 @@ impl LinearSolver<M> for DenseBlockLu {
 
 #[cfg(test)]
 mod tests {
+    use super::super::newton_fixture::{assert_solves, newton};
     use super::*;
-    use diffsol::Vector;
-    use nalgebra::{DMatrix, DVector};
-
-    /// N = [[I, −cI], [cK, M + cF]] for a coupled 3-DOF system with non-symmetric F.
-    fn newton(c: f64) -> DMatrix<f64> {
-        let m = DMatrix::from_row_slice(3, 3, &[2.0, 0.5, 0.0, 0.5, 1.0, 0.1, 0.0, 0.1, 3.0]);
-        let f = DMatrix::from_row_slice(3, 3, &[0.3, -0.2, 0.0, 0.1, 0.2, 0.0, 0.0, 0.4, 0.1]);
-        let k = DMatrix::from_row_slice(3, 3, &[5.0, -2.0, 0.0, -2.0, 3.0, -1.0, 0.0, -1.0, 1.0]);
-        let mut a = DMatrix::zeros(6, 6);
-        for i in 0..3 {
-            a[(i, i)] = 1.0;
-            a[(i, 3 + i)] = -c;
-        }
-        a.view_mut((3, 0), (3, 3)).copy_from(&(k * c));
-        a.view_mut((3, 3), (3, 3)).copy_from(&(m + f * c));
-        a
-    }
+    use nalgebra::DMatrix;
 
     fn mat(a: &DMatrix<f64>) -> M {
         let ctx = NalgebraContext::default();
@@ -254,22 +245,7 @@ mod tests {
     }
 
     fn check(solver: &DenseBlockLu, a: &DMatrix<f64>) {
-        let b = DVector::from_vec(vec![1.0, -2.0, 0.5, 3.0, 0.0, -1.5]);
-        for transpose in [false, true] {
-            let mut x = V::from_slice(b.as_slice(), NalgebraContext::default());
-            if transpose {
-                solver.solve_transpose_in_place(&mut x).unwrap();
-            } else {
-                solver.solve_in_place(&mut x).unwrap();
-            }
-            let x = DVector::from_vec(x.clone_as_vec());
-            let r = if transpose {
-                a.transpose() * &x
-            } else {
-                a * &x
-            } - &b;
-            assert!(r.amax() < 1e-12, "transpose {transpose}: residual {r}");
-        }
+        assert_solves::<M, _>(solver, a, NalgebraContext::default());
     }
 
     #[test]
