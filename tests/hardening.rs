@@ -355,6 +355,14 @@ fn slow_and_idle_connections_are_closed_and_healthz_answers_under_the_attack() {
         let left = HANG.saturating_sub(started.elapsed());
         assert!(closed_by_server(s, left), "a socket was never closed");
     }
+    // Which of the flood's sockets were evicted and which timed out depends on how fast the
+    // server accepted them (a loaded machine can evict them all): idle sockets opened after
+    // it, far under the cap, are closed by the keep-alive timeout alone.
+    let mut late: Vec<TcpStream> = (0..3).map(|_| TcpStream::connect(addr).unwrap()).collect();
+    for s in late.iter_mut() {
+        let left = HANG.saturating_sub(started.elapsed());
+        assert!(closed_by_server(s, left), "an idle socket was never closed");
+    }
     server.assert_running();
     let metrics = rt
         .block_on(async {
