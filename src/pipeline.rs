@@ -1081,9 +1081,9 @@ impl Prepared {
         let mut direct_busy_s = None;
         let direct_result = match direct {
             Direct::Feed(feed) => {
+                // `drain` hands over what is buffered after every chunk, the last included.
                 let (result, busy_s) = feed.drain(&mut on_sample);
                 direct_busy_s = Some(busy_s);
-                let _ = on_sample(None);
                 Some(result)
             }
             Direct::Inline => {

@@ -2,7 +2,7 @@
 //! where both run: well separated, repeated and near-repeated eigenvalues, a singular K
 //! (rigid-body modes) and an indefinite K.
 
-use excavator_dyn::analysis::{self, NormalModes};
+use excavator_dyn::analysis::{self, ComplexModes, NormalModes};
 use excavator_dyn::system::LinearSystem;
 use nalgebra::DMatrix;
 
@@ -216,15 +216,22 @@ fn singular_and_indefinite_stiffness() {
     assert_match(&sys, 8, 1e-9);
 }
 
+/// The lowest `k` normal modes of `sys` by Lanczos, and its complex modes projected onto
+/// them.
+fn projected(sys: &LinearSystem, k: usize) -> (NormalModes, ComplexModes) {
+    let sparse = sys.to_sparse();
+    let mut normal = analysis::lowest_normal_modes(&sparse, k, &|_| true).unwrap();
+    let reduced = analysis::projected_system(&normal);
+    let complex = analysis::projected_complex_modes(&sparse, &mut normal, &reduced).unwrap();
+    (normal, complex)
+}
+
 #[test]
 fn projected_complex_modes_of_proportional_damping_are_exact() {
     // F = αM + βK: the projection onto the normal modes is exact, residuals at rounding.
     let mut sys = chain(200, true, 0.2);
     sys.f = &sys.m * 0.5 + &sys.k * 1e-4;
-    let sparse = sys.to_sparse();
-    let mut normal = analysis::lowest_normal_modes(&sparse, 12, &|_| true).unwrap();
-    let reduced = analysis::projected_system(&normal);
-    let complex = analysis::projected_complex_modes(&sparse, &mut normal, &reduced).unwrap();
+    let (normal, complex) = projected(&sys, 12);
     let dense = analysis::complex_modes(&sys).unwrap();
     for (j, m) in complex.modes.iter().enumerate() {
         let r = m.residual.unwrap();
@@ -243,19 +250,13 @@ fn projected_complex_modes_of_proportional_damping_are_exact() {
     assert!(info.max_complex_residual < 1e-10);
     // Non-proportional damping: the residuals say how far the projection is.
     let sys = chain(200, true, 0.2);
-    let sparse = sys.to_sparse();
-    let mut normal = analysis::lowest_normal_modes(&sparse, 12, &|_| true).unwrap();
-    let reduced = analysis::projected_system(&normal);
-    let complex = analysis::projected_complex_modes(&sparse, &mut normal, &reduced).unwrap();
+    let (_, complex) = projected(&sys, 12);
     assert!(complex.modes.iter().all(|m| m.residual.unwrap() > 0.0));
     // Projected onto every normal mode, the projection is exact whatever the damping: each
     // pair's shape (real and imaginary parts) solves the full quadratic eigenproblem to
     // rounding and is as complex as the dense path's.
     let sys = chain(40, true, 0.2);
-    let sparse = sys.to_sparse();
-    let mut normal = analysis::lowest_normal_modes(&sparse, 40, &|_| true).unwrap();
-    let reduced = analysis::projected_system(&normal);
-    let complex = analysis::projected_complex_modes(&sparse, &mut normal, &reduced).unwrap();
+    let (_, complex) = projected(&sys, 40);
     let dense = analysis::complex_modes(&sys).unwrap();
     for (j, m) in complex.modes.iter().enumerate() {
         let r = m.residual.unwrap();

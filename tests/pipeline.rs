@@ -518,5 +518,13 @@ fn direct_samples_cross_over_from_their_thread_unchanged() {
         assert_eq!(got.len(), prepared.request.sampling.count());
         assert_eq!(got, expected, "{n} DOF");
         assert_eq!(summary(&events).solver.as_ref(), Some(&stats), "{n} DOF");
+        // Its computing time, timed on its own thread, is within the run's.
+        let s = summary(&events);
+        assert!(
+            s.timings.direct_s > 0.0 && s.timings.direct_s <= s.wall_time_s,
+            "{n} DOF: direct {} s of {} s",
+            s.timings.direct_s,
+            s.wall_time_s
+        );
     }
 }
