@@ -15,8 +15,9 @@ max |q_ref| over every output, q_ref the expm propagation.
 
 For the default machine it also prints the two goals of the whole process, measured in
 this one run: at least 100 x faster than SciPy Radau, and at most 2 x NumPy's expm
-propagation of the same system (the load average is printed with them: on a shared
-machine every figure is noisy).
+propagation of the same system, the two propagations timed in alternation, one of each in
+turn, so that both meet the same machine (the load average is printed with them: on a
+shared machine every figure is noisy).
 
 Fixed seed (2018): the chains are the same on every run.
 """
@@ -140,26 +141,31 @@ def request_for(p, rtol, atol, method):
     return req
 
 
-def run_ours(binary, p, rtol, atol, method, repeat):
+def run_ours(binary, p, rtol, atol, method, repeat, beside=None):
     """The whole `excavator-dyn run` process: best wall time over `repeat` runs, its peak
-    RSS (the largest over the runs, by GNU time's %M: the rusage of a child forked from
-    Python itself would count Python's own pages, inherited before the exec), and the last
-    run's events."""
+    RSS, and the last run's events. The timed runs are the binary alone, spawned from here;
+    the peak RSS comes from one more, untimed, run under GNU time (its %M: the rusage of a
+    child forked from Python itself would count Python's own pages, inherited before the
+    exec), whose own fork and exec would otherwise be timed as ours. `beside`, when given,
+    is called after each timed run (the goals' reference, timed in alternation with ours,
+    so that both meet the same machine)."""
     req = request_for(p, rtol, atol, method)
     with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
         json.dump(req, f)
         path = f.name
-    timer = ["/usr/bin/time", "-f", "%M"] if os.path.exists("/usr/bin/time") else []
     best, rss, lines = None, None, None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        proc = subprocess.run(timer + [binary, "run", path], capture_output=True, check=True)
+        proc = subprocess.run([binary, "run", path], capture_output=True, check=True)
         dt = time.perf_counter() - t0
         best = dt if best is None else min(best, dt)
-        if timer:
-            kib = int(proc.stderr.decode().strip().splitlines()[-1])
-            rss = max(rss or 0, kib * 1024)
         lines = proc.stdout
+        if beside is not None:
+            beside()
+    if os.path.exists("/usr/bin/time"):
+        proc = subprocess.run(["/usr/bin/time", "-f", "%M", binary, "run", path],
+                              capture_output=True, check=True)
+        rss = int(proc.stderr.decode().strip().splitlines()[-1]) * 1024
     os.unlink(path)
     events = [json.loads(l) for l in lines.decode().splitlines()]
     samples = [e for e in events if e["event"] == "sample"]
@@ -197,25 +203,29 @@ def state_matrix(p):
 
 def run_expm(p, times, repeat):
     """The exact solution: dense expm(A dt) then one product per sample up to DENSE_MAX
-    DOF; above, SciPy's sparse expm_multiply on the output grid (no n x n array)."""
+    DOF; above, SciPy's sparse expm_multiply on the output grid (no n x n array). Best
+    time of `repeat` and the propagation."""
     A = state_matrix(p)
     best, Y = None, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        if scipy.sparse.issparse(A) and len(p["names"]) > DENSE_MAX:
-            out = expm_multiply(A, p["y0"], start=0.0, stop=times[-1], num=len(times),
-                                endpoint=True)
-        else:
-            phi = expm(A.toarray() * p["dt"]) if scipy.sparse.issparse(A) else expm(A * p["dt"])
-            y = p["y0"].copy()
-            out = np.empty((len(times), len(y)))
-            for k in range(len(times)):
-                out[k] = y
-                y = phi @ y
-        dt = time.perf_counter() - t0
+        dt, Y = expm_once(A, p, times)
         best = dt if best is None else min(best, dt)
-        Y = out
     return best, Y
+
+
+def expm_once(A, p, times):
+    t0 = time.perf_counter()
+    if scipy.sparse.issparse(A) and len(p["names"]) > DENSE_MAX:
+        out = expm_multiply(A, p["y0"], start=0.0, stop=times[-1], num=len(times),
+                            endpoint=True)
+    else:
+        phi = expm(A.toarray() * p["dt"]) if scipy.sparse.issparse(A) else expm(A * p["dt"])
+        y = p["y0"].copy()
+        out = np.empty((len(times), len(y)))
+        for k in range(len(times)):
+            out[k] = y
+            y = phi @ y
+    return time.perf_counter() - t0, out
 
 
 def run_ivp(p, times, method, rtol, atol, repeat):
@@ -314,10 +324,17 @@ def main():
     for p in problems:
         n = len(p["names"])
         times = np.arange(0, round(p["t_end"] / p["dt"]) + 1) * p["dt"]
-        t_ours, rss, exact, direct, summary = run_ours(args.bin, p, args.rtol, args.atol,
-                                                       "bdf", args.repeat)
         big = n > DENSE_MAX
-        t_expm, ref = run_expm(p, times, 1 if big else args.repeat)
+        goals = p["request"] is not None
+        # For the goals, NumPy's expm propagation is timed in alternation with our runs.
+        A, expm_runs = (state_matrix(p), []) if goals else (None, None)
+        beside = (lambda: expm_runs.append(expm_once(A, p, times))) if goals else None
+        t_ours, rss, exact, direct, summary = run_ours(args.bin, p, args.rtol, args.atol,
+                                                       "bdf", args.repeat, beside)
+        if goals:
+            t_expm, ref = min(t for t, _ in expm_runs), expm_runs[-1][1]
+        else:
+            t_expm, ref = run_expm(p, times, 1 if big else args.repeat)
         rows = [("excavator-dyn exact+bdf", t_ours, rel_err(direct, ref[:, :n]))]
         rows.append(("  its exact solution", None, rel_err(exact, ref[:, :n])))
         rows.append(("scipy expm_multiply" if big else "scipy expm", t_expm, 0.0))
