@@ -6,11 +6,14 @@
 //!
 //!   S x₂ = b₂ − N₂₁ b₁,   x₁ = b₁ + c x₂     (Nᵀ: Sᵀ x₂ = b₂ + c b₁, x₁ = b₁ − N₂₁ᵀ x₂).
 //!
-//! S is factorized by diffsol's own dense LU (partial pivoting), the one that factorized the
-//! whole 2n × 2n N before: an eighth of the factorization's work and a quarter of each
-//! solve's, and the Newton solve was the largest part of the default run's direct
-//! integration. A matrix not of the block form (checked exactly, on every matrix handed
-//! over) is factorized whole, as before.
+//! S is factorized with partial pivoting: for n ≤ [`STACK_LU_MAX_DOFS`] by nalgebra's LU of
+//! a fixed-size `SMatrix` (on the stack, its loops unrolled by the compiler: the default
+//! machine's 6 × 6 S solves in a fifth of the instructions of the general LU), above by
+//! diffsol's own dense LU, the one that factorized the whole 2n × 2n N before (the same
+//! algorithm: diffsol's is nalgebra's, copied). Either way an eighth of the factorization's
+//! work of N and a quarter of each solve's; the Newton solve was the largest part of the
+//! default run's direct integration. A matrix not of the block form (checked exactly, on
+//! every matrix handed over) is factorized whole, as before.
 
 use diffsol::{
     Matrix, MatrixCommon, NalgebraContext, NalgebraLU, NalgebraMat, NalgebraVec, Vector,
@@ -18,6 +21,7 @@ use diffsol::{
 };
 use diffsol_la::error::LinearSolverError;
 use diffsol_la::{Context, LaError, LinearOp, LinearSolver};
+use nalgebra::{Const, DimMin, SMatrix, SVector, LU};
 use std::cell::RefCell;
 
 type M = NalgebraMat<f64>;
@@ -51,16 +55,107 @@ impl<A: Matrix> LinearOp for Fixed<'_, A> {
     }
 }
 
+/// Orders of S factorized at a fixed size (nalgebra's LU of an `SMatrix`).
+const STACK_LU_MAX_DOFS: usize = 8;
+
+/// S, its LU and N₂₁ of an order-N block on the stack: the whole solve in fixed-size
+/// loops. The transposed solves, which nalgebra's LU does not offer, factorize Sᵀ (they are
+/// off the integration's path).
+struct StackLu<const N: usize>
+where
+    Const<N>: DimMin<Const<N>, Output = Const<N>>,
+{
+    s: SMatrix<f64, N, N>,
+    lu: LU<f64, Const<N>, Const<N>>,
+    n21: SMatrix<f64, N, N>,
+}
+
+/// [`StackLu`] whatever its order.
+trait SmallLu {
+    /// Factorize the column-major n × n `s`; keep `n21` (also column-major).
+    fn factor(&mut self, s: &[f64], n21: &[f64]);
+    /// x ← N⁻¹ x (or N⁻ᵀ x), as [`Block::solve`]; `false` when S is singular.
+    fn solve(&self, x: &mut [f64], c: f64, transpose: bool) -> bool;
+}
+
+impl<const N: usize> SmallLu for StackLu<N>
+where
+    Const<N>: DimMin<Const<N>, Output = Const<N>>,
+{
+    fn factor(&mut self, s: &[f64], n21: &[f64]) {
+        self.s = SMatrix::from_column_slice(s);
+        self.n21 = SMatrix::from_column_slice(n21);
+        self.lu = self.s.lu();
+    }
+
+    fn solve(&self, x: &mut [f64], c: f64, transpose: bool) -> bool {
+        let (x1, x2) = x.split_at_mut(N);
+        let b1 = SVector::<f64, N>::from_column_slice(x1);
+        let mut r = SVector::<f64, N>::from_column_slice(x2);
+        let solved = if transpose {
+            r += b1 * c;
+            let solved = self.s.transpose().lu().solve_mut(&mut r);
+            for (j, x1j) in x1.iter_mut().enumerate() {
+                *x1j -= self.n21.column(j).dot(&r);
+            }
+            solved
+        } else {
+            // Column by column, in the order of the general solve (the same roundings).
+            for (j, &b1j) in b1.iter().enumerate() {
+                r -= self.n21.column(j) * b1j;
+            }
+            let solved = self.lu.solve_mut(&mut r);
+            for (x1, &x2) in x1.iter_mut().zip(r.iter()) {
+                *x1 += c * x2;
+            }
+            solved
+        };
+        x2.copy_from_slice(r.as_slice());
+        solved
+    }
+}
+
+/// A [`StackLu`] of order n, for n ≤ [`STACK_LU_MAX_DOFS`].
+fn stack_lu(n: usize) -> Option<Box<dyn SmallLu>> {
+    fn boxed<const N: usize>() -> Option<Box<dyn SmallLu>>
+    where
+        Const<N>: DimMin<Const<N>, Output = Const<N>>,
+    {
+        let s = SMatrix::<f64, N, N>::identity();
+        Some(Box::new(StackLu {
+            s,
+            lu: s.lu(),
+            n21: SMatrix::zeros(),
+        }))
+    }
+    match n {
+        1 => boxed::<1>(),
+        2 => boxed::<2>(),
+        3 => boxed::<3>(),
+        4 => boxed::<4>(),
+        5 => boxed::<5>(),
+        6 => boxed::<6>(),
+        7 => boxed::<7>(),
+        8 => boxed::<8>(),
+        _ => None,
+    }
+}
+
+/// S's LU: on the stack up to [`STACK_LU_MAX_DOFS`], diffsol's dense one above.
+enum SchurLu {
+    Stack(Box<dyn SmallLu>),
+    /// With the right-hand side of its solves.
+    Dense(NalgebraLU<f64>, RefCell<V>),
+}
+
 /// The block elimination's state: N's last values, S, its LU, and N₂₁ for the solves.
 struct Block {
     n: usize,
     a: M,
     s: M,
-    s_lu: NalgebraLU<f64>,
+    s_lu: SchurLu,
     n21: M,
     c: f64,
-    /// The right-hand side of the S solve.
-    rhs: RefCell<V>,
 }
 
 impl Block {
@@ -70,8 +165,14 @@ impl Block {
         }
         let n = order / 2;
         let s = M::zeros(n, n, ctx);
-        let mut s_lu = NalgebraLU::default();
-        s_lu.set_sparsity(&Fixed(&s));
+        let s_lu = match stack_lu(n) {
+            Some(lu) => SchurLu::Stack(lu),
+            None => {
+                let mut lu = NalgebraLU::default();
+                lu.set_sparsity(&Fixed(&s));
+                SchurLu::Dense(lu, RefCell::new(V::zeros(n, ctx)))
+            }
+        };
         Some(Block {
             n,
             a: M::zeros(order, order, ctx),
@@ -79,7 +180,6 @@ impl Block {
             s,
             s_lu,
             c: 0.0,
-            rhs: RefCell::new(V::zeros(n, ctx)),
         })
     }
 
@@ -106,17 +206,30 @@ impl Block {
                 s[(i, j)] = a[(n + i, n + j)] + c * v21;
             }
         }
-        self.s_lu.set_linearisation(&Fixed(&self.s));
+        match &mut self.s_lu {
+            SchurLu::Stack(lu) => lu.factor(self.s.inner().as_slice(), self.n21.inner().as_slice()),
+            SchurLu::Dense(lu, _) => lu.set_linearisation(&Fixed(&self.s)),
+        }
         true
     }
 
     /// x ← N⁻¹ x (or N⁻ᵀ x).
     fn solve(&self, x: &mut [f64], transpose: bool) -> Result<(), LaError> {
         let (n, c) = (self.n, self.c);
+        let (lu, rhs) = match &self.s_lu {
+            SchurLu::Stack(lu) => {
+                return if lu.solve(x, c, transpose) {
+                    Ok(())
+                } else {
+                    Err(LaError::LinearSolverError(LinearSolverError::LuSolveFailed))
+                };
+            }
+            SchurLu::Dense(lu, rhs) => (lu, rhs),
+        };
         let (x1, x2) = x.split_at_mut(n);
         // N₂₁ by columns (column-major storage).
         let n21 = self.n21.inner().as_slice().chunks_exact(n);
-        let mut rhs = self.rhs.borrow_mut();
+        let mut rhs = rhs.borrow_mut();
         {
             let r = rhs.inner_mut().as_mut_slice();
             if transpose {
@@ -133,9 +246,9 @@ impl Block {
             }
         }
         if transpose {
-            self.s_lu.solve_transpose_in_place(&mut rhs)?;
+            lu.solve_transpose_in_place(&mut rhs)?;
         } else {
-            self.s_lu.solve_in_place(&mut rhs)?;
+            lu.solve_in_place(&mut rhs)?;
         }
         x2.copy_from_slice(rhs.inner().as_slice());
         if transpose {
@@ -233,7 +346,7 @@ impl LinearSolver<M> for DenseBlockLu {
 
 #[cfg(test)]
 mod tests {
-    use super::super::newton_fixture::{assert_solves, newton};
+    use super::super::newton_fixture::{assert_solves, newton, newton_of};
     use super::*;
     use nalgebra::DMatrix;
 
@@ -257,6 +370,41 @@ mod tests {
             solver.set_linearisation(&Fixed(&mat(&a)));
             assert!(solver.used_block());
             check(&solver, &a);
+        }
+    }
+
+    /// S on the stack (every fixed order, the largest included) and by diffsol's LU above.
+    #[test]
+    fn both_lus_of_the_schur_complement_solve_it() {
+        for n in [1, 2, 6, STACK_LU_MAX_DOFS, STACK_LU_MAX_DOFS + 1, 20] {
+            let mut solver = DenseBlockLu::default();
+            solver.set_sparsity(&Fixed(&mat(&newton_of(n, 0.1))));
+            let stack = matches!(
+                solver.block.as_ref().map(|b| &b.s_lu),
+                Some(SchurLu::Stack(_))
+            );
+            assert_eq!(stack, n <= STACK_LU_MAX_DOFS, "n = {n}");
+            for c in [0.01, 0.37, 2.0] {
+                let a = newton_of(n, c);
+                solver.set_linearisation(&Fixed(&mat(&a)));
+                assert!(solver.used_block(), "n = {n}");
+                check(&solver, &a);
+            }
+        }
+    }
+
+    /// A singular S is refused by either LU, not solved into infinities.
+    #[test]
+    fn a_singular_schur_complement_is_refused() {
+        for n in [3, STACK_LU_MAX_DOFS + 2] {
+            let mut a = newton_of(n, 0.0);
+            a.view_mut((n, n), (n, n)).fill(0.0);
+            let mut solver = DenseBlockLu::default();
+            solver.set_sparsity(&Fixed(&mat(&a)));
+            solver.set_linearisation(&Fixed(&mat(&a)));
+            assert!(solver.used_block());
+            let mut x = V::from_slice(&vec![1.0; 2 * n], NalgebraContext::default());
+            assert!(solver.solve_in_place(&mut x).is_err(), "n = {n}");
         }
     }
 
