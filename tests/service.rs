@@ -1140,17 +1140,24 @@ async fn sigterm_stops_the_binary_gracefully() {
         .unwrap();
     assert!(killed.success());
     // The last few KiB of the stream: the final event may arrive split over two reads.
-    let mut tail = Vec::new();
-    while let Ok(Some(c)) = r.chunk().await {
-        tail.extend_from_slice(&c);
-        if tail.len() > 8192 {
-            tail.drain(..tail.len() - 4096);
+    let (mut tail, mut total) = (Vec::new(), 0usize);
+    let ended = loop {
+        match r.chunk().await {
+            Ok(Some(c)) => {
+                total += c.len();
+                tail.extend_from_slice(&c);
+                if tail.len() > 8192 {
+                    tail.drain(..tail.len() - 4096);
+                }
+                tokio::time::sleep(Duration::from_millis(1)).await;
+            }
+            end => break end,
         }
-        tokio::time::sleep(Duration::from_millis(1)).await;
-    }
+    };
     assert!(
         String::from_utf8_lossy(&tail).contains("\"kind\":\"shutdown\""),
-        "the open stream ends with a shutdown error event: {}",
+        "the open stream ends with a shutdown error event; it ended with {ended:?} after \
+         {total} bytes: {}",
         String::from_utf8_lossy(&tail[tail.len().saturating_sub(300)..])
     );
     let started = Instant::now();

@@ -3,7 +3,8 @@
 //!
 //! The problem ("a linear second-order system") and the methods are kept apart:
 //! - [`first_order`]: the mass-matrix first-order form y = [q, q̇],
-//!   blkdiag(I, M) ẏ = [q̇, −K q − F q̇], as closures over the non-zeros of K, F, M;
+//!   blkdiag(I, M) ẏ = [q̇, −K q − F q̇], as closures over the non-zeros of K, F, M (and,
+//!   for a small system, the explicit form ẏ = [q̇, −M⁻¹(K q + F q̇)]);
 //! - [`adaptive`]: diffsol's BDF, TR-BDF2 and ESDIRK34 on that form, streaming samples;
 //! - [`generalized_alpha`]: Chung-Hulbert generalized-α on the second-order form, fixed step.
 //!

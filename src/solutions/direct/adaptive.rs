@@ -1,5 +1,6 @@
 //! diffsol's adaptive implicit methods (BDF, TR-BDF2, ESDIRK34) on the first-order
-//! mass-matrix form, streaming the samples as the integrator passes them.
+//! mass-matrix form (a small system with an SPD M: the explicit form ẏ = A y, no mass
+//! matrix), streaming the samples as the integrator passes them.
 //!
 //! Backend: dense `NalgebraMat` + `NalgebraLU` (partial pivoting) for small or dense
 //! systems, the problem given as closures; `FaerSparseMat` + [`BlockSchurLu`] (faer's sparse
@@ -50,6 +51,8 @@ pub(super) fn integrate(
     let large = form.nstates() >= SPARSE_MIN_STATES && form.newton_density() <= SPARSE_MAX_DENSITY;
     if large || !sys.has_dense() {
         run_sparse(&sparse, &form, y0, settings, sampling, max_steps, on_sample)
+    } else if form.has_explicit() {
+        run_dense_explicit(&form, y0, settings, sampling, max_steps, on_sample)
     } else {
         run_dense(&form, y0, settings, sampling, max_steps, on_sample)
     }
@@ -134,24 +137,31 @@ fn run_sparse(
 /// generic function: diffsol's method constructors carry backend-specific bounds that do
 /// not abstract cleanly over `M: Matrix`.
 macro_rules! backend_runner {
+    // The mass-matrix form.
     ($name:ident, $mat:ty, $ls:ty, $label:literal) => {
+        backend_runner!($name, $mat, $ls, $label, |form, builder| builder
+            .rhs_implicit(
+                |x, _p, _t, y| form.apply(x, y),
+                |_x, _p, _t, v, y| form.apply(v, y),
+            )
+            .mass(|v, _p, _t, beta, y| form.mass_gemv(v, beta, y)));
+    };
+    // The form `$rhs` gives the builder.
+    ($name:ident, $mat:ty, $ls:ty, $label:literal, |$form:ident, $b:ident| $rhs:expr) => {
         fn $name(
-            form: &FirstOrderForm,
+            $form: &FirstOrderForm,
             y0: &[f64],
             settings: &DirectSettings,
             sampling: &Sampling,
             max_steps: usize,
             on_sample: &mut SampleFn<'_>,
         ) -> Result<DirectStats, SolveError> {
+            let form = $form;
             let nstates = form.nstates();
-            let mut problem = OdeBuilder::<$mat>::new()
+            let $b = OdeBuilder::<$mat>::new()
                 .rtol(settings.rtol)
-                .atol([settings.atol])
-                .rhs_implicit(
-                    |x, _p, _t, y| form.apply(x, y),
-                    |_x, _p, _t, v, y| form.apply(v, y),
-                )
-                .mass(|v, _p, _t, beta, y| form.mass_gemv(v, beta, y))
+                .atol([settings.atol]);
+            let mut problem = $rhs
                 .init(|_p, _t, y| y.copy_from_slice(y0), nstates)
                 .build()
                 .map_err(|e| SolveError::Setup(format!("diffsol problem: {e}")))?;
@@ -210,6 +220,18 @@ backend_runner!(
     NalgebraMat<f64>,
     DenseBlockLu,
     "dense-nalgebra-lu"
+);
+
+// The explicit form ẏ = A y of a small system: no mass matrix (see `first_order`).
+backend_runner!(
+    run_dense_explicit,
+    NalgebraMat<f64>,
+    DenseBlockLu,
+    "dense-nalgebra-lu",
+    |form, builder| builder.rhs_implicit(
+        |x, _p, _t, y| form.apply_explicit(x, y),
+        |_x, _p, _t, v, y| form.apply_explicit(v, y),
+    )
 );
 
 /// diffsol starts a mass-matrix problem from f(y0) as if it were ẏ; replace it by the true
@@ -361,4 +383,82 @@ where
 
 fn all_finite(y: &[f64]) -> bool {
     y.iter().all(|v| v.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+    use std::ops::ControlFlow;
+
+    /// A heavy, stiff, coupled 3-DOF system with non-proportional damping.
+    fn system() -> LinearSystem {
+        LinearSystem {
+            sparse: None,
+            coordinates: vec!["a".into(), "b".into(), "c".into()],
+            m: DMatrix::from_row_slice(3, 3, &[200.0, 30.0, 0.0, 30.0, 50.0, 5.0, 0.0, 5.0, 1.0]),
+            f: DMatrix::from_row_slice(
+                3,
+                3,
+                &[900.0, -100.0, 0.0, -100.0, 200.0, 0.0, 0.0, 0.0, 3.0],
+            ),
+            k: DMatrix::from_row_slice(3, 3, &[4e6, -1e6, 0.0, -1e6, 2e6, -1e5, 0.0, -1e5, 1e5]),
+        }
+    }
+
+    /// The explicit form (no mass matrix) and the mass-matrix form are the same problem: every
+    /// method's samples agree within what the tolerances allow (BDF's to 3e-7 of the peak,
+    /// TR-BDF2's, of order 2, to 7e-6).
+    #[test]
+    fn the_explicit_and_the_mass_matrix_forms_agree() {
+        let sys = system();
+        let form = FirstOrderForm::new(&sys.to_sparse());
+        assert!(form.has_explicit());
+        let y0 = [0.01, -0.02, 0.005, 0.0, 0.1, 0.0];
+        let sampling = Sampling {
+            t_end_s: 0.5,
+            interval_s: 0.01,
+        };
+        for method in [
+            DirectMethod::Bdf,
+            DirectMethod::TrBdf2,
+            DirectMethod::Esdirk34,
+        ] {
+            let settings = DirectSettings {
+                method,
+                rtol: 1e-8,
+                atol: 1e-11,
+                ..DirectSettings::default()
+            };
+            let run = |explicit: bool| {
+                let mut samples: Vec<Vec<f64>> = Vec::new();
+                let mut on = |_k: usize, _t: f64, y: &[f64]| {
+                    samples.push(y.to_vec());
+                    ControlFlow::Continue(())
+                };
+                let stats = if explicit {
+                    run_dense_explicit(&form, &y0, &settings, &sampling, 1_000_000, &mut on)
+                } else {
+                    run_dense(&form, &y0, &settings, &sampling, 1_000_000, &mut on)
+                }
+                .unwrap_or_else(|e| panic!("{method:?}, explicit {explicit}: {e}"));
+                assert!(stats.steps > 0);
+                samples
+            };
+            let (explicit, mass) = (run(true), run(false));
+            assert_eq!(explicit.len(), sampling.count());
+            assert_eq!(explicit.len(), mass.len());
+            let peak = y0[..3].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let worst = explicit
+                .iter()
+                .zip(&mass)
+                .flat_map(|(a, b)| a[..3].iter().zip(&b[..3]).map(|(a, b)| (a - b).abs()))
+                .fold(0.0f64, f64::max);
+            // The global difference of two runs at rtol (docs/model.md §7.4): 10²-10³ × rtol.
+            assert!(
+                worst <= 1e3 * settings.rtol * peak,
+                "{method:?}: {worst:e} of {peak}"
+            );
+        }
+    }
 }

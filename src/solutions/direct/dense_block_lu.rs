@@ -1,8 +1,9 @@
 //! The dense Newton matrix solved by block elimination: [`super::block_lu`]'s method for
 //! the small systems that the dense backend integrates.
 //!
-//! N = [[I, −c I], [N₂₁, N₂₂]] (N₂₁ = c K, N₂₂ = M + c F) is solved through its n × n Schur
-//! complement S = N₂₂ + c N₂₁ = M + c F + c² K:
+//! N = [[I, −c I], [N₂₁, N₂₂]] is solved through its n × n Schur complement S = N₂₂ + c N₂₁
+//! (mass-matrix form: N₂₁ = c K, N₂₂ = M + c F, S = M + c F + c² K; explicit form ẏ = A y:
+//! N₂₁ = c M⁻¹K, N₂₂ = I + c M⁻¹F, S = I + c M⁻¹F + c² M⁻¹K):
 //!
 //!   S x₂ = b₂ − N₂₁ b₁,   x₁ = b₁ + c x₂     (Nᵀ: Sᵀ x₂ = b₂ + c b₁, x₁ = b₁ − N₂₁ᵀ x₂).
 //!
@@ -165,7 +166,8 @@ impl Block {
         }
         let n = order / 2;
         let s = M::zeros(n, n, ctx);
-        let s_lu = match stack_lu(n) {
+        let stack = (n <= STACK_LU_MAX_DOFS).then(|| stack_lu(n)).flatten();
+        let s_lu = match stack {
             Some(lu) => SchurLu::Stack(lu),
             None => {
                 let mut lu = NalgebraLU::default();

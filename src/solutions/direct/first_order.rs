@@ -2,10 +2,15 @@
 //!
 //!   blkdiag(I, M) ẏ = f(y) = [q̇, −K q − F q̇],
 //!
-//! M is never inverted. f is linear, so its Jacobian is f itself applied to v. Products run
-//! over the stored non-zeros only (compressed rows), without value-dependent branches:
-//! that makes them O(nnz) and lets diffsol's NaN probing find the true sparsity pattern when
-//! a sparse backend is used.
+//! M is not inverted on this form. f is linear, so its Jacobian is f itself applied to v.
+//! Products run over the stored non-zeros only (compressed rows), without value-dependent
+//! branches: that makes them O(nnz) and lets diffsol's NaN probing find the true sparsity
+//! pattern when a sparse backend is used.
+//!
+//! A small system (up to [`DENSE_ROWS_MAX_DOFS`]) also has the explicit form
+//! ẏ = A y = [q̇, −M⁻¹(K q + F q̇)], M⁻¹[K F] from a Cholesky factorization of M, once: with
+//! no mass matrix the implicit methods skip the mass product of every Newton iteration (the
+//! default machine's direct integration, 4 200 of them, 8 % fewer instructions).
 
 use crate::sparse::SparseMatrix;
 use crate::system::SparseSystem;
@@ -67,6 +72,9 @@ struct DenseRows {
     kf: Vec<f64>,
     /// M, n × n.
     m: Vec<f64>,
+    /// −M⁻¹[K F], n × 2n: row i dotted with y is q̈_i of the explicit form; `None` when the
+    /// Cholesky factorization of M breaks down (M not positive definite).
+    explicit: Option<Vec<f64>>,
 }
 
 impl DenseRows {
@@ -82,7 +90,19 @@ impl DenseRows {
         scatter(k, &mut kf, 2 * n, 0);
         scatter(f, &mut kf, 2 * n, n);
         scatter(m, &mut md, n, 0);
-        DenseRows { kf, m: md }
+        let explicit = nalgebra::DMatrix::from_row_slice(n, n, &md)
+            .cholesky()
+            .map(|chol| {
+                let x = chol.solve(&nalgebra::DMatrix::from_row_slice(n, 2 * n, &kf));
+                // Row-major: the transpose's column-major order.
+                x.transpose().iter().map(|v| -v).collect::<Vec<f64>>()
+            })
+            .filter(|rows| rows.iter().all(|v| v.is_finite()));
+        DenseRows {
+            kf,
+            m: md,
+            explicit,
+        }
     }
 }
 
@@ -140,6 +160,25 @@ impl FirstOrderForm {
         }
         for (i, o) in ov.iter_mut().enumerate() {
             *o = -self.k.row_dot(i, xq) - self.f.row_dot(i, xv);
+        }
+    }
+
+    /// Whether the system has the explicit form ẏ = A y (see the module docs).
+    pub(super) fn has_explicit(&self) -> bool {
+        self.dense.as_ref().is_some_and(|d| d.explicit.is_some())
+    }
+
+    /// out = A x = [x_v, −M⁻¹(K x_q + F x_v)], the explicit form's rhs and its Jacobian's
+    /// product; [`Self::apply`] for a system without it.
+    pub(super) fn apply_explicit(&self, x: &[f64], out: &mut [f64]) {
+        let Some(rows) = self.dense.as_ref().and_then(|d| d.explicit.as_ref()) else {
+            return self.apply(x, out);
+        };
+        let n = self.n;
+        let (oq, ov) = out.split_at_mut(n);
+        oq.copy_from_slice(&x[n..]);
+        for (o, row) in ov.iter_mut().zip(rows.chunks_exact(2 * n)) {
+            *o = dot(row, x);
         }
     }
 
@@ -297,6 +336,39 @@ mod tests {
                 "{ma} vs {f:?}"
             );
         }
+    }
+
+    /// The explicit form's rates are M⁻¹ of the mass-matrix form's: checked by multiplying
+    /// back. Without a positive definite M there is no explicit form.
+    #[test]
+    fn the_explicit_form_applies_the_inverse_mass() {
+        let mut sys = LinearSystem {
+            sparse: None,
+            coordinates: vec!["a".into(), "b".into(), "c".into()],
+            m: DMatrix::from_row_slice(3, 3, &[200.0, 30.0, 0.0, 30.0, 50.0, 5.0, 0.0, 5.0, 1.0]),
+            f: DMatrix::from_row_slice(3, 3, &[0.3, -0.1, 0.0, 0.2, 0.2, 0.0, 0.0, 0.4, 0.1]),
+            k: DMatrix::from_row_slice(3, 3, &[4e6, -1e6, 0.0, -1e6, 2e6, -1e5, 0.0, -1e5, 1e5]),
+        };
+        let form = FirstOrderForm::new(&sys.to_sparse());
+        assert!(form.has_explicit());
+        let y = [1.0, -0.5, 0.25, 2.0, 0.0, -1.0];
+        let (mut a, mut f) = ([0.0; 6], [0.0; 6]);
+        form.apply_explicit(&y, &mut a);
+        form.apply(&y, &mut f);
+        assert_eq!(&a[..3], &y[3..]);
+        let ma = &sys.m * nalgebra::DVector::from_column_slice(&a[3..]);
+        for i in 0..3 {
+            assert!(
+                (ma[i] - f[3 + i]).abs() <= 1e-12 * f[3 + i].abs().max(1.0),
+                "{ma} vs {f:?}"
+            );
+        }
+        sys.m[(2, 2)] = -1.0;
+        let form = FirstOrderForm::new(&sys.to_sparse());
+        assert!(!form.has_explicit());
+        form.apply_explicit(&y, &mut a);
+        form.apply(&y, &mut f);
+        assert_eq!(a, f);
     }
 
     #[test]
