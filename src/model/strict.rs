@@ -15,6 +15,7 @@ use schemars::JsonSchema;
 use serde::de::{DeserializeSeed, MapAccess, SeqAccess, Visitor};
 use serde_json::{Map, Value};
 use std::any::TypeId;
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::fmt;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -32,8 +33,7 @@ pub fn violations<T: JsonSchema + 'static>(bytes: &[u8]) -> Vec<Violation> {
     let mut out = Vec::new();
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let Ok(value) = (Reader {
-        parent: "",
-        index: None,
+        path: Path::Root,
         out: &mut out,
     })
     .deserialize(&mut de) else {
@@ -48,7 +48,7 @@ pub fn violations<T: JsonSchema + 'static>(bytes: &[u8]) -> Vec<Violation> {
         .get("$defs")
         .and_then(Value::as_object)
         .unwrap_or(&empty);
-    check(&value, &schema, defs, "", &mut out);
+    check(&value, &schema, defs, Path::Root, &mut out);
     out
 }
 
@@ -58,8 +58,7 @@ pub fn duplicates(bytes: &[u8]) -> Vec<Violation> {
     let mut out = Vec::new();
     let mut de = serde_json::Deserializer::from_slice(bytes);
     let _ = (Reader {
-        parent: "",
-        index: None,
+        path: Path::Root,
         out: &mut out,
     })
     .deserialize(&mut de);
@@ -69,7 +68,8 @@ pub fn duplicates(bytes: &[u8]) -> Vec<Violation> {
 /// The committed `api/request.schema.json`: the draft 2020-12 schema of a run request,
 /// generated from these same types. A command-line run is a process of its own, and
 /// generating the schema took about 1 ms of the default run's 8; reading this copy takes a
-/// tenth of that. `embedded_request_schema_is_the_generated_one` holds it to the types.
+/// tenth of that, and reading only the keywords the check uses ([`Lean`]) a third of that
+/// again. `embedded_request_schema_is_the_generated_one` holds it to the types.
 const REQUEST_SCHEMA: &str = include_str!("../../api/request.schema.json");
 
 /// The draft 2020-12 schema of `T`, once per type: the embedded copy for a run request,
@@ -80,7 +80,7 @@ fn schema_of<T: JsonSchema + 'static>() -> Arc<Value> {
     let mut map = cache.lock().unwrap_or_else(|p| p.into_inner());
     Arc::clone(map.entry(TypeId::of::<T>()).or_insert_with(|| {
         let embedded = (TypeId::of::<T>() == TypeId::of::<super::RunRequest>())
-            .then(|| serde_json::from_str(REQUEST_SCHEMA).ok())
+            .then(|| lean(REQUEST_SCHEMA))
             .flatten();
         Arc::new(embedded.unwrap_or_else(generated::<T>))
     }))
@@ -94,22 +94,180 @@ fn generated<T: JsonSchema>() -> Value {
         .to_value()
 }
 
-/// Builds a [`Value`] like serde_json does, recording every duplicate key with its pointer.
-/// The pointer is `parent` plus the array index, if any, and is formatted only for the
-/// objects and arrays that need it (not for each of the 10⁵ numbers of a large matrix).
-struct Reader<'a> {
-    parent: &'a str,
-    index: Option<usize>,
-    out: &'a mut Vec<Violation>,
+/// The keywords of a schema object that [`check`] reads; the rest (descriptions, bounds,
+/// formats, defaults: two thirds of the document) is skipped unread.
+const CHECKED_KEYWORDS: [&str; 10] = [
+    "$ref",
+    "$defs",
+    "properties",
+    "additionalProperties",
+    "items",
+    "anyOf",
+    "oneOf",
+    "allOf",
+    "type",
+    "const",
+];
+
+/// `json` as a schema with only the keywords [`check`] reads (None if it is not JSON).
+fn lean(json: &str) -> Option<Value> {
+    Lean(Role::Schema)
+        .deserialize(&mut serde_json::Deserializer::from_str(json))
+        .ok()
 }
 
-impl Reader<'_> {
-    fn path(&self) -> String {
-        match self.index {
-            Some(i) => format!("{}/{i}", self.parent),
-            None => self.parent.to_string(),
+/// What a JSON value is to the schema reader.
+#[derive(Clone, Copy, PartialEq)]
+enum Role {
+    /// A schema (an object of keywords, or a boolean).
+    Schema,
+    /// An object whose every value is a schema (`properties`, `$defs`).
+    SchemaMap,
+    /// An array of schemas (`anyOf`, `oneOf`, `allOf`).
+    SchemaList,
+    /// A value read as it is (`type`, `const`, `required`).
+    Data,
+}
+
+impl Role {
+    /// The role of the value under `key` of an object in this role; None for a schema
+    /// object's key that the check does not read.
+    fn of_key(self, key: &str) -> Option<Role> {
+        Some(match (self, key) {
+            (Role::SchemaMap, _) => Role::Schema,
+            (Role::Schema, "properties" | "$defs") => Role::SchemaMap,
+            (Role::Schema, "anyOf" | "oneOf" | "allOf") => Role::SchemaList,
+            (Role::Schema, "items" | "additionalProperties") => Role::Schema,
+            (Role::Schema, k) if CHECKED_KEYWORDS.contains(&k) => Role::Data,
+            (Role::Schema, _) => return None,
+            _ => Role::Data,
+        })
+    }
+
+    /// The role of an array's items in this role.
+    fn of_item(self) -> Role {
+        if self == Role::SchemaList {
+            Role::Schema
+        } else {
+            Role::Data
         }
     }
+}
+
+/// Reads a schema into a [`Value`], skipping what [`check`] does not read.
+struct Lean(Role);
+
+impl<'de> DeserializeSeed<'de> for Lean {
+    type Value = Value;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Value, D::Error> {
+        if self.0 == Role::Data {
+            <Value as serde::Deserialize>::deserialize(d)
+        } else {
+            d.deserialize_any(self)
+        }
+    }
+}
+
+impl<'de> Visitor<'de> for Lean {
+    type Value = Value;
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a JSON schema")
+    }
+    fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
+        Ok(Value::Bool(v))
+    }
+    fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_str<E>(self, v: &str) -> Result<Value, E> {
+        Ok(Value::String(v.to_string()))
+    }
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+        let mut items = Vec::new();
+        while let Some(v) = seq.next_element_seed(Lean(self.0.of_item()))? {
+            items.push(v);
+        }
+        Ok(Value::Array(items))
+    }
+
+    fn visit_map<A: MapAccess<'de>>(self, mut access: A) -> Result<Value, A::Error> {
+        let mut map = Map::new();
+        while let Some(key) = access.next_key_seed(Key)? {
+            match self.0.of_key(&key) {
+                Some(role) => {
+                    let value = access.next_value_seed(Lean(role))?;
+                    map.insert(key.into_owned(), value);
+                }
+                None => {
+                    access.next_value::<serde::de::IgnoredAny>()?;
+                }
+            }
+        }
+        Ok(Value::Object(map))
+    }
+}
+
+/// An object's key, borrowed from the document when it can be (a skipped key costs no
+/// allocation).
+struct Key;
+
+impl<'de> DeserializeSeed<'de> for Key {
+    type Value = Cow<'de, str>;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+        d.deserialize_str(self)
+    }
+}
+
+impl<'de> Visitor<'de> for Key {
+    type Value = Cow<'de, str>;
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a key")
+    }
+    fn visit_borrowed_str<E>(self, v: &'de str) -> Result<Self::Value, E> {
+        Ok(Cow::Borrowed(v))
+    }
+    fn visit_str<E>(self, v: &str) -> Result<Self::Value, E> {
+        Ok(Cow::Owned(v.to_string()))
+    }
+}
+
+/// A JSON pointer, formatted only when a violation is reported (not for each of the 10⁵
+/// numbers of a large matrix).
+#[derive(Clone, Copy)]
+enum Path<'a> {
+    Root,
+    Key(&'a Path<'a>, &'a str),
+    Index(&'a Path<'a>, usize),
+}
+
+impl fmt::Display for Path<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        match self {
+            Path::Root => Ok(()),
+            Path::Key(parent, key) => {
+                write!(f, "{parent}/{}", crate::error::pointer_token(key))
+            }
+            Path::Index(parent, i) => write!(f, "{parent}/{i}"),
+        }
+    }
+}
+
+/// Builds a [`Value`] like serde_json does, recording every duplicate key with its pointer.
+struct Reader<'a> {
+    path: Path<'a>,
+    out: &'a mut Vec<Violation>,
 }
 
 impl<'de> DeserializeSeed<'de> for Reader<'_> {
@@ -152,11 +310,9 @@ impl<'de> Visitor<'de> for Reader<'_> {
 
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
         let mut items = Vec::new();
-        let path = self.path();
         loop {
             let seed = Reader {
-                parent: &path,
-                index: Some(items.len()),
+                path: Path::Index(&self.path, items.len()),
                 out: &mut *self.out,
             };
             match seq.next_element_seed(seed)? {
@@ -169,20 +325,19 @@ impl<'de> Visitor<'de> for Reader<'_> {
 
     fn visit_map<A: MapAccess<'de>>(self, mut access: A) -> Result<Value, A::Error> {
         let mut map = Map::new();
-        let base = self.path();
         while let Some(key) = access.next_key::<String>()? {
-            let path = format!("{base}/{}", crate::error::pointer_token(&key));
+            let path = Path::Key(&self.path, &key);
             let value = access.next_value_seed(Reader {
-                parent: &path,
-                index: None,
+                path,
                 out: &mut *self.out,
             })?;
-            if map.insert(key.clone(), value).is_some() && self.out.len() < MAX_REPORTED {
+            if map.contains_key(&key) && self.out.len() < MAX_REPORTED {
                 self.out.push(Violation::new(
-                    path,
+                    path.to_string(),
                     format!("duplicate key {key:?}: each key may appear once in an object"),
                 ));
             }
+            map.insert(key, value);
         }
         Ok(Value::Object(map))
     }
@@ -293,7 +448,7 @@ fn narrow<'s>(
     None
 }
 
-fn check(v: &Value, s: &Value, defs: &Map<String, Value>, at: &str, out: &mut Vec<Violation>) {
+fn check(v: &Value, s: &Value, defs: &Map<String, Value>, at: Path, out: &mut Vec<Violation>) {
     if out.len() >= MAX_REPORTED {
         return;
     }
@@ -302,7 +457,7 @@ fn check(v: &Value, s: &Value, defs: &Map<String, Value>, at: &str, out: &mut Ve
             if !admits(s, defs, Kind::Array, 0) {
                 if admits(s, defs, Kind::Object, 0) {
                     out.push(Violation::new(
-                        at,
+                        at.to_string(),
                         "must be an object (with named fields), got an array",
                     ));
                 }
@@ -312,7 +467,7 @@ fn check(v: &Value, s: &Value, defs: &Map<String, Value>, at: &str, out: &mut Ve
                 return;
             };
             for (i, x) in items.iter().enumerate() {
-                check(x, item, defs, &format!("{at}/{i}"), out);
+                check(x, item, defs, Path::Index(&at, i), out);
             }
         }
         Value::Object(map) => {
@@ -323,13 +478,7 @@ fn check(v: &Value, s: &Value, defs: &Map<String, Value>, at: &str, out: &mut Ve
             let extra = n.get("additionalProperties").filter(|a| a.is_object());
             for (k, x) in map {
                 if let Some(p) = props.and_then(|p| p.get(k)).or(extra) {
-                    check(
-                        x,
-                        p,
-                        defs,
-                        &format!("{at}/{}", crate::error::pointer_token(k)),
-                        out,
-                    );
+                    check(x, p, defs, Path::Key(&at, k), out);
                 }
             }
         }
@@ -358,7 +507,64 @@ mod tests {
     fn embedded_request_schema_is_the_generated_one() {
         let embedded: Value = serde_json::from_str(REQUEST_SCHEMA).expect("the copy is JSON");
         assert_eq!(embedded, generated::<RunRequest>());
-        assert_eq!(*schema_of::<RunRequest>(), embedded);
+        assert_eq!(
+            *schema_of::<RunRequest>(),
+            lean(REQUEST_SCHEMA).expect("lean")
+        );
+    }
+
+    /// The lean schema keeps every keyword the check reads, wherever it is, and drops the
+    /// rest of a schema object's keys only: property names that look like keywords stay.
+    #[test]
+    fn the_lean_schema_keeps_what_the_check_reads() {
+        fn walk(full: &Value, lean: &Value, role: Role, at: &str) {
+            match (full, lean) {
+                (Value::Object(f), Value::Object(l)) => {
+                    for (k, v) in f {
+                        match role.of_key(k) {
+                            Some(r) => {
+                                let lv = l.get(k).unwrap_or_else(|| panic!("{at}/{k} dropped"));
+                                walk(v, lv, r, &format!("{at}/{k}"));
+                            }
+                            None => assert!(!l.contains_key(k), "{at}/{k} kept"),
+                        }
+                    }
+                }
+                (Value::Array(f), Value::Array(l)) => {
+                    assert_eq!(f.len(), l.len(), "{at}");
+                    for (i, (a, b)) in f.iter().zip(l).enumerate() {
+                        walk(a, b, role.of_item(), &format!("{at}/{i}"));
+                    }
+                }
+                (a, b) => assert_eq!(a, b, "{at}"),
+            }
+        }
+        let full: Value = serde_json::from_str(REQUEST_SCHEMA).expect("the copy is JSON");
+        let slim = lean(REQUEST_SCHEMA).expect("lean");
+        walk(&full, &slim, Role::Schema, "");
+        // Much smaller, and a property named like a dropped keyword survives.
+        assert!(slim.to_string().len() * 2 < full.to_string().len());
+        let with_description =
+            lean(r#"{"properties":{"description":{"type":"string","description":"x"}}}"#)
+                .expect("lean");
+        assert_eq!(
+            with_description,
+            serde_json::json!({"properties":{"description":{"type":"string"}}})
+        );
+        // The check finds the same on either.
+        let defs = |s: &Value| s["$defs"].as_object().cloned().unwrap_or_default();
+        for body in [
+            format!(r#"{{"model":{MODEL},"sampling":[1.0,0.5],"direct":[]}}"#),
+            format!(r#"{{"model":{MODEL},"initial":{{"velocity":[1]}}}}"#),
+            format!(r#"{{"model":{MODEL},"modes":[50]}}"#),
+        ] {
+            let v: Value = serde_json::from_str(&body).expect("JSON");
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            check(&v, &full, &defs(&full), Path::Root, &mut a);
+            check(&v, &slim, &defs(&slim), Path::Root, &mut b);
+            assert!(!a.is_empty(), "{body}");
+            assert_eq!(a, b, "{body}");
+        }
     }
 
     #[test]
