@@ -41,25 +41,26 @@ RUN mkdir -p src \
       kind != "" && /^path *=/ { path = $0; sub(/^path *= *"/, "", path); sub(/".*/, "", path) } \
       END { flush() }' Cargo.toml \
     | while read -r stub; do mkdir -p "$(dirname "$stub")"; [ -e "$stub" ] || echo 'fn main() {}' > "$stub"; done \
- && cargo build --release --locked \
+ && cargo build --profile dist --locked \
  # Drop the stub crate's own artifacts (keep the dependencies'): COPY keeps the build
  # context's mtimes, which can be older than the stub build, and cargo would then take
  # the stub binary for up to date.
- && cargo clean --release --locked -p excavator-dyn \
+ && cargo clean --profile dist --locked -p excavator-dyn \
  && rm -rf src benches tests examples
 
 # 2. The crate itself: everything the build reads. api/ and web/ hold files that src/
 #    include_str!s; benches/ and tests/ are cargo targets the manifest declares. The
 #    .dockerignore is an allow-list of exactly these (a directory a branch does not have
 #    yet is simply absent), so `COPY . .` sends nothing else.
-#    The release profile keeps line tables for profiling (`debug = 1`): `install -s` strips
+#    The `dist` profile is `release` with whole-program optimization (Cargo.toml says what
+#    it buys and costs); it keeps release's line tables (`debug = 1`): `install -s` strips
 #    them and the symbols from the image's copy (12 MB instead of 76 MB; a panic message
 #    still names its file and line, a backtrace no longer names functions).
 COPY . .
-RUN cargo build --release --locked \
+RUN cargo build --profile dist --locked \
  # A stub binary prints nothing: make sure the real one was built.
- && target/release/excavator-dyn --version | grep -q '^excavator-dyn ' \
- && install -s -m 0755 target/release/excavator-dyn /usr/local/bin/excavator-dyn
+ && target/dist/excavator-dyn --version | grep -q '^excavator-dyn ' \
+ && install -s -m 0755 target/dist/excavator-dyn /usr/local/bin/excavator-dyn
 
 # ---------------------------------------------------------------------------------------
 # Runtime. Same Debian release as the builder (glibc). ca-certificates for any outbound

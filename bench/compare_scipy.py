@@ -294,9 +294,20 @@ def direct_stats(summary):
     return ", ".join(f"{k} {d[k]}" for k in keys if k in d)
 
 
+def default_binary():
+    """The shipped build (`cargo build --profile dist`, what the container image holds)
+    when there is one, else the release build."""
+    for profile in ("dist", "release"):
+        path = os.path.join(ROOT, "target", profile, "excavator-dyn")
+        if os.path.exists(path):
+            return path
+    return os.path.join(ROOT, "target", "release", "excavator-dyn")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--bin", default=os.path.join(ROOT, "target/release/excavator-dyn"))
+    ap.add_argument("--bin", default=default_binary(),
+                    help="the binary to time (default: target/dist if built, else target/release)")
     ap.add_argument("--sizes", default="60,600,2000",
                     help="chain sizes in DOF, comma-separated (e.g. 600,2000,20000)")
     ap.add_argument("--repeat", type=int, default=3)
@@ -318,7 +329,7 @@ def main():
     print(f"SciPy {scipy.__version__}, NumPy {np.__version__}; rtol {args.rtol:g}, "
           f"atol {args.atol:g}; best of {args.repeat}; errors vs the exact propagation "
           f"(expm, sparse expm_multiply above {DENSE_MAX} DOF); "
-          f"load average {load} on {os.cpu_count()} CPUs\n")
+          f"load average {load} on {os.cpu_count()} CPUs; timing {os.path.relpath(args.bin, ROOT)}\n")
     print(f"{'problem':<24} {'method':<22} {'time [ms]':>11} {'ratio':>9} {'max rel err':>12}")
     table = []
     for p in problems:
