@@ -557,6 +557,8 @@ mod tests {
             format!(r#"{{"model":{MODEL},"sampling":[1.0,0.5],"direct":[]}}"#),
             format!(r#"{{"model":{MODEL},"initial":{{"velocity":[1]}}}}"#),
             format!(r#"{{"model":{MODEL},"modes":[50]}}"#),
+            // Inside the variant that the `kind` tag's `const` picks.
+            r#"{"model":{"kind":"excavator","oil":[80.0]}}"#.to_string(),
         ] {
             let v: Value = serde_json::from_str(&body).expect("JSON");
             let (mut a, mut b) = (Vec::new(), Vec::new());
