@@ -155,14 +155,16 @@ const FLUSH_AGE: std::time::Duration = std::time::Duration::from_millis(20);
 /// as it is written, except those `batched` says may wait (samples), which go out with
 /// the next line that may not (headers, progress, summary, error), when the buffer is
 /// full, or when [`FLUSH_AGE`] has passed since the last write.
-fn ndjson_writer<T: serde::Serialize>(
-    batched: fn(&T) -> bool,
-) -> impl FnMut(&T) -> ControlFlow<()> {
+fn ndjson_writer<T: JsonLine>(batched: fn(&T) -> bool) -> impl FnMut(&T) -> ControlFlow<()> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::with_capacity(64 << 10, stdout.lock());
+    let mut line = Vec::with_capacity(1 << 10);
     let mut flushed = std::time::Instant::now();
     move |ev: &T| {
-        let mut ok = serde_json::to_writer(&mut out, ev).is_ok() && out.write_all(b"\n").is_ok();
+        line.clear();
+        ev.write_json(&mut line);
+        line.push(b'\n');
+        let mut ok = out.write_all(&line).is_ok();
         if ok && (!batched(ev) || flushed.elapsed() >= FLUSH_AGE) {
             ok = out.flush().is_ok();
             flushed = std::time::Instant::now();
@@ -174,6 +176,25 @@ fn ndjson_writer<T: serde::Serialize>(
         }
     }
 }
+
+/// A value written as one line of JSON: through serde, unless the type has a faster way
+/// to the same bytes (a run's `sample` events, [`Event::write_json`]).
+trait JsonLine: serde::Serialize {
+    fn write_json(&self, out: &mut Vec<u8>) {
+        // Plain data: serialization into memory cannot fail.
+        let _ = serde_json::to_writer(out, self);
+    }
+}
+
+impl JsonLine for Event {
+    fn write_json(&self, out: &mut Vec<u8>) {
+        Event::write_json(self, out);
+    }
+}
+
+impl JsonLine for crate::sweep::SweepEvent {}
+impl JsonLine for crate::measure::MeasureEvent {}
+impl JsonLine for crate::critical::CriticalStreamEvent {}
 
 /// Never batched: every line is flushed as it is written.
 fn each_line<T>(_: &T) -> bool {

@@ -208,6 +208,35 @@ pub struct SampleView<'a> {
 }
 
 impl SampleView<'_> {
+    /// Append the `sample` event's JSON (no newline) to `out`: the bytes serde_json writes
+    /// for `Event::Sample(self.to_event())`, field by field. Nearly every line of a run is a
+    /// sample; through serde's derived serializer, with its per-token writes and the tag's
+    /// map, formatting them was most of the run's own thread (README, Performance).
+    pub fn write_json(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(br#"{"event":"sample","t":"#);
+        write_f64(out, self.t);
+        out.extend_from_slice(br#","exact":"#);
+        write_f64s(out, self.exact);
+        if let Some(direct) = self.direct {
+            out.extend_from_slice(br#","direct":"#);
+            write_f64s(out, direct);
+        }
+        if let Some(v) = self.far_track_n {
+            out.extend_from_slice(br#","far_track_n":"#);
+            write_f64(out, v);
+        }
+        if let Some(v) = self.near_track_n {
+            out.extend_from_slice(br#","near_track_n":"#);
+            write_f64(out, v);
+        }
+        if let Some(nonlinear) = self.nonlinear {
+            out.extend_from_slice(br#","nonlinear":"#);
+            // Plain data: serialization into memory cannot fail.
+            let _ = serde_json::to_writer(&mut *out, nonlinear);
+        }
+        out.push(b'}');
+    }
+
     pub fn to_event(&self) -> SampleEvent {
         SampleEvent {
             t: self.t,
@@ -218,6 +247,56 @@ impl SampleView<'_> {
             nonlinear: self.nonlinear.cloned(),
         }
     }
+}
+
+impl SampleEvent {
+    /// The event borrowed as a view.
+    pub fn view(&self) -> SampleView<'_> {
+        SampleView {
+            t: self.t,
+            exact: &self.exact,
+            direct: self.direct.as_deref(),
+            far_track_n: self.far_track_n,
+            near_track_n: self.near_track_n,
+            nonlinear: self.nonlinear.as_ref(),
+        }
+    }
+}
+
+impl Event {
+    /// Append the event's JSON (no newline) to `out`: what serde_json writes for it, a
+    /// `sample` by [`SampleView::write_json`].
+    pub fn write_json(&self, out: &mut Vec<u8>) {
+        match self {
+            Event::Sample(s) => s.view().write_json(out),
+            // Plain data: serialization into memory cannot fail.
+            _ => {
+                let _ = serde_json::to_writer(&mut *out, self);
+            }
+        }
+    }
+}
+
+/// A number as serde_json writes it: the shortest representation that round-trips, and
+/// `null` for NaN and the infinities.
+fn write_f64(out: &mut Vec<u8>, v: f64) {
+    use serde_json::ser::Formatter;
+    if v.is_finite() {
+        let _ = serde_json::ser::CompactFormatter.write_f64(out, v);
+    } else {
+        out.extend_from_slice(b"null");
+    }
+}
+
+fn write_f64s(out: &mut Vec<u8>, values: &[f64]) {
+    out.push(b'[');
+    for (i, &v) in values.iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        write_f64(out, v);
+    }
+    out.push(b']');
 }
 
 /// The nonlinear model at one output time (docs/model.md §10).
@@ -503,4 +582,71 @@ pub struct ErrorEvent {
     /// Simulated time reached [s], where known.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub t: Option<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn number() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            any::<f64>(),
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            Just(-0.0),
+            Just(5e-324),
+            Just(1e21),
+            Just(1e-7),
+            (-1e3..1e3f64),
+        ]
+    }
+
+    fn nonlinear() -> impl Strategy<Value = NonlinearSample> {
+        (vec(number(), 0..4), number(), vec(number(), 0..3)).prop_map(|(q, x, p)| NonlinearSample {
+            q,
+            x1_m: x,
+            near_track_n: x * 2.0,
+            far_track_n: -x,
+            far_track_lift_m: 0.0,
+            chamber_pressures_pa: p,
+        })
+    }
+
+    fn vec(
+        s: impl Strategy<Value = f64>,
+        len: std::ops::Range<usize>,
+    ) -> impl Strategy<Value = Vec<f64>> {
+        proptest::collection::vec(s, len)
+    }
+
+    proptest! {
+        #[test]
+        fn a_sample_is_written_as_serde_writes_it(
+            t in number(),
+            exact in vec(number(), 0..8),
+            direct in proptest::option::of(vec(number(), 0..8)),
+            far in proptest::option::of(number()),
+            near in proptest::option::of(number()),
+            nonlinear in proptest::option::of(nonlinear()),
+        ) {
+            let ev = Event::Sample(SampleEvent { t, exact, direct, far_track_n: far, near_track_n: near, nonlinear });
+            let mut fast = Vec::new();
+            ev.write_json(&mut fast);
+            prop_assert_eq!(String::from_utf8(fast).unwrap(), serde_json::to_string(&ev).unwrap());
+        }
+    }
+
+    #[test]
+    fn other_events_are_written_by_serde() {
+        let ev = Event::Progress(ProgressEvent {
+            stage: "direct".into(),
+            fraction: 0.5,
+            elapsed_s: 1.0,
+        });
+        let mut out = Vec::new();
+        ev.write_json(&mut out);
+        assert_eq!(out, serde_json::to_vec(&ev).unwrap());
+    }
 }

@@ -105,9 +105,8 @@ impl Encoder {
     }
 }
 
-/// Events are plain data: serialization into memory cannot fail.
 fn write_json(out: &mut Vec<u8>, ev: &Event) {
-    let _ = serde_json::to_writer(&mut *out, ev);
+    ev.write_json(out);
 }
 
 /// The shortest representation that round-trips, as in the JSON formats.
