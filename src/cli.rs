@@ -151,23 +151,34 @@ fn prepare(file: &str) -> Result<pipeline::Prepared, ExitCode> {
 /// (2001 writes of the default run were a third of its whole process's system time).
 const FLUSH_AGE: std::time::Duration = std::time::Duration::from_millis(20);
 
-/// Write values as NDJSON to stdout; a closed pipe stops the run. Every line is flushed
-/// as it is written, except those `batched` says may wait (samples), which go out with
-/// the next line that may not (headers, progress, summary, error), when the buffer is
-/// full, or when [`FLUSH_AGE`] has passed since the last write.
-fn ndjson_writer<T: JsonLine>(batched: fn(&T) -> bool) -> impl FnMut(&T) -> ControlFlow<()> {
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::with_capacity(64 << 10, stdout.lock());
-    let mut line = Vec::with_capacity(1 << 10);
-    let mut flushed = std::time::Instant::now();
-    move |ev: &T| {
-        line.clear();
-        ev.write_json(&mut line);
-        line.push(b'\n');
-        let mut ok = out.write_all(&line).is_ok();
-        if ok && (!batched(ev) || flushed.elapsed() >= FLUSH_AGE) {
-            ok = out.flush().is_ok();
-            flushed = std::time::Instant::now();
+/// NDJSON on stdout; a closed pipe stops the run. Every line is flushed as it is written,
+/// except those marked batched (samples), which go out with the next line that is not
+/// (headers, progress, summary, error), when the buffer is full, or when [`FLUSH_AGE`] has
+/// passed since the last write.
+struct NdjsonOut {
+    out: std::io::BufWriter<std::io::StdoutLock<'static>>,
+    line: Vec<u8>,
+    flushed: std::time::Instant,
+}
+
+impl NdjsonOut {
+    fn new() -> NdjsonOut {
+        NdjsonOut {
+            out: std::io::BufWriter::with_capacity(64 << 10, std::io::stdout().lock()),
+            line: Vec::with_capacity(1 << 10),
+            flushed: std::time::Instant::now(),
+        }
+    }
+
+    /// One line: `write` appends its JSON.
+    fn line(&mut self, batched: bool, write: impl FnOnce(&mut Vec<u8>)) -> ControlFlow<()> {
+        self.line.clear();
+        write(&mut self.line);
+        self.line.push(b'\n');
+        let mut ok = self.out.write_all(&self.line).is_ok();
+        if ok && (!batched || self.flushed.elapsed() >= FLUSH_AGE) {
+            ok = self.out.flush().is_ok();
+            self.flushed = std::time::Instant::now();
         }
         if ok {
             ControlFlow::Continue(())
@@ -175,6 +186,12 @@ fn ndjson_writer<T: JsonLine>(batched: fn(&T) -> bool) -> impl FnMut(&T) -> Cont
             ControlFlow::Break(())
         }
     }
+}
+
+/// Write values as NDJSON to stdout ([`NdjsonOut`]), those `batched` says may wait batched.
+fn ndjson_writer<T: JsonLine>(batched: fn(&T) -> bool) -> impl FnMut(&T) -> ControlFlow<()> {
+    let mut out = NdjsonOut::new();
+    move |ev: &T| out.line(batched(ev), |line| ev.write_json(line))
 }
 
 /// A value written as one line of JSON: through serde, unless the type has a faster way
@@ -240,15 +257,40 @@ fn run_progress() -> indicatif::ProgressBar {
 fn stdout_sink(bar: &indicatif::ProgressBar) -> impl FnMut(Event) -> ControlFlow<()> + '_ {
     let mut write = ndjson_writer::<Event>(|e| matches!(e, Event::Sample(_)));
     move |ev: Event| {
-        if let Event::Progress(p) = &ev {
-            if bar.message() != p.stage {
-                bar.reset_elapsed();
-                bar.set_message(p.stage.clone());
-            }
-            bar.set_position((p.fraction * 1000.0).round() as u64);
-        }
+        show_progress(bar, &ev);
         write(&ev)
     }
+}
+
+/// A `progress` event on the bar.
+fn show_progress(bar: &indicatif::ProgressBar, ev: &Event) {
+    if let Event::Progress(p) = ev {
+        if bar.message() != p.stage {
+            bar.reset_elapsed();
+            bar.set_message(p.stage.clone());
+        }
+        bar.set_position((p.fraction * 1000.0).round() as u64);
+    }
+}
+
+/// A run's stream as NDJSON on stdout, as [`stdout_sink`] writes it, but with its samples
+/// taken a batch at a time and each written from the batch (no event is built for it).
+fn run_to_stdout(
+    p: &pipeline::Prepared,
+    control: &Control,
+    bar: &indicatif::ProgressBar,
+) -> Outcome {
+    let out = std::cell::RefCell::new(NdjsonOut::new());
+    let mut events = |ev: Event| {
+        show_progress(bar, &ev);
+        let batched = matches!(ev, Event::Sample(_));
+        out.borrow_mut().line(batched, |line| ev.write_json(line))
+    };
+    let mut samples = |batch: &pipeline::SampleBatch| {
+        let mut out = out.borrow_mut();
+        (0..batch.len()).try_for_each(|i| out.line(true, |line| batch.sample(i).write_json(line)))
+    };
+    p.run_batched(control, &mut events, &mut samples)
 }
 
 /// Prepare a run for the command line: one system per process, so a small one keeps
@@ -336,7 +378,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
             Ok(p) => {
                 let control = Control::new(p.limits.max_wall_time_s);
                 let bar = run_progress();
-                let outcome = p.run(&control, &mut stdout_sink(&bar));
+                let outcome = run_to_stdout(&p, &control, &bar);
                 bar.finish_and_clear();
                 exit_for(outcome)
             }

@@ -309,7 +309,7 @@ impl PreparedCritical {
         let n = self.prepared.coordinates().len();
         let base_rate = self.prepared.y0[n + self.index];
         let header = CriticalEvent {
-            request_hash: self.prepared.request_hash.clone(),
+            request_hash: self.prepared.request_hash(),
             coordinate: self.coordinate.clone(),
             base_rate,
             max_scale: self.max_scale,

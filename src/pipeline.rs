@@ -39,7 +39,6 @@ pub struct Prepared {
     /// y0 = [q(0), q̇(0)].
     pub y0: Vec<f64>,
     pub limits: Limits,
-    pub request_hash: String,
     /// Wall-clock seconds spent validating and assembling.
     pub assembly_s: f64,
     /// The nonlinear model, when the request asked for it (docs/model.md §10).
@@ -259,14 +258,11 @@ pub fn prepare(request: RunRequest, limits: &Limits) -> Result<Prepared, InputEr
         }
         _ => None,
     };
-    let canonical = serde_json::to_vec(&request).unwrap_or_default();
-    let request_hash = format!("sha256:{:x}", Sha256::digest(&canonical));
     Ok(Prepared {
         request,
         assembled,
         y0,
         limits: limits.clone(),
-        request_hash,
         assembly_s: started.elapsed().as_secs_f64(),
         nonlinear,
     })
@@ -466,6 +462,13 @@ impl Prepared {
         ic
     }
 
+    /// `sha256:` of the request as parsed and re-serialized (defaults included). Computed
+    /// when the `run` event is written, beside the direct integration, not before it starts.
+    pub fn request_hash(&self) -> String {
+        let canonical = serde_json::to_vec(&self.request).unwrap_or_default();
+        format!("sha256:{:x}", Sha256::digest(&canonical))
+    }
+
     fn run_event(&self) -> RunEvent {
         let r = &self.request;
         RunEvent {
@@ -474,7 +477,7 @@ impl Prepared {
                 .schema_version
                 .clone()
                 .unwrap_or_else(|| crate::SCHEMA_VERSION.to_string()),
-            request_hash: self.request_hash.clone(),
+            request_hash: self.request_hash(),
             model_kind: match r.model {
                 Model::Excavator(_) => "excavator",
                 Model::Matrices(_) => "matrices",
