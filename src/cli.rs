@@ -170,17 +170,34 @@ impl NdjsonOut {
         }
     }
 
-    /// One line: `write` appends its JSON.
+    /// One line: `write` appends its JSON. A batched line is not flushed here; the caller
+    /// calls [`Self::flush_if_due`] after it, or after a batch of them.
     fn line(&mut self, batched: bool, write: impl FnOnce(&mut Vec<u8>)) -> ControlFlow<()> {
         self.line.clear();
         write(&mut self.line);
         self.line.push(b'\n');
-        let mut ok = self.out.write_all(&self.line).is_ok();
-        if ok && (!batched || self.flushed.elapsed() >= FLUSH_AGE) {
-            ok = self.out.flush().is_ok();
-            self.flushed = std::time::Instant::now();
+        if self.out.write_all(&self.line).is_err() {
+            return ControlFlow::Break(());
         }
-        if ok {
+        if batched {
+            ControlFlow::Continue(())
+        } else {
+            self.flush()
+        }
+    }
+
+    /// Flush when [`FLUSH_AGE`] has passed since the last write.
+    fn flush_if_due(&mut self) -> ControlFlow<()> {
+        if self.flushed.elapsed() >= FLUSH_AGE {
+            self.flush()
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+
+    fn flush(&mut self) -> ControlFlow<()> {
+        self.flushed = std::time::Instant::now();
+        if self.out.flush().is_ok() {
             ControlFlow::Continue(())
         } else {
             ControlFlow::Break(())
@@ -191,7 +208,15 @@ impl NdjsonOut {
 /// Write values as NDJSON to stdout ([`NdjsonOut`]), those `batched` says may wait batched.
 fn ndjson_writer<T: JsonLine>(batched: fn(&T) -> bool) -> impl FnMut(&T) -> ControlFlow<()> {
     let mut out = NdjsonOut::new();
-    move |ev: &T| out.line(batched(ev), |line| ev.write_json(line))
+    move |ev: &T| {
+        let batched = batched(ev);
+        out.line(batched, |line| ev.write_json(line))?;
+        if batched {
+            out.flush_if_due()
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
 }
 
 /// A value written as one line of JSON: through serde, unless the type has a faster way
@@ -274,7 +299,9 @@ fn show_progress(bar: &indicatif::ProgressBar, ev: &Event) {
 }
 
 /// A run's stream as NDJSON on stdout, as [`stdout_sink`] writes it, but with its samples
-/// taken a batch at a time and each written from the batch (no event is built for it).
+/// taken a batch at a time and each written from the batch (no event is built for it); the
+/// flush is due at most once a batch (the run hands a batch on within
+/// 10 ms of its first sample), not read off the clock for every line.
 fn run_to_stdout(
     p: &pipeline::Prepared,
     control: &Control,
@@ -288,7 +315,9 @@ fn run_to_stdout(
     };
     let mut samples = |batch: &pipeline::SampleBatch| {
         let mut out = out.borrow_mut();
-        (0..batch.len()).try_for_each(|i| out.line(true, |line| batch.sample(i).write_json(line)))
+        (0..batch.len())
+            .try_for_each(|i| out.line(true, |line| batch.sample(i).write_json(line)))?;
+        out.flush_if_due()
     };
     p.run_batched(control, &mut events, &mut samples)
 }
