@@ -11,6 +11,8 @@ pub mod matrices;
 pub mod nonlinear;
 pub mod oil;
 pub mod request;
+#[cfg(test)]
+mod schema_roles;
 pub mod strict;
 
 pub use excavator::ExcavatorModel;

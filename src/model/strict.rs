@@ -15,7 +15,6 @@ use schemars::JsonSchema;
 use serde::de::{DeserializeSeed, MapAccess, SeqAccess, Visitor};
 use serde_json::{Map, Value};
 use std::any::TypeId;
-use std::borrow::Cow;
 use std::collections::HashMap;
 use std::fmt;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -66,11 +65,16 @@ pub fn duplicates(bytes: &[u8]) -> Vec<Violation> {
 }
 
 /// The committed `api/request.schema.json`: the draft 2020-12 schema of a run request,
-/// generated from these same types. A command-line run is a process of its own, and
-/// generating the schema took about 1 ms of the default run's 8; reading this copy takes a
-/// tenth of that, and reading only the keywords the check uses ([`Lean`]) a third of that
-/// again. `embedded_request_schema_is_the_generated_one` holds it to the types.
+/// generated from these same types (`embedded_request_schema_is_the_generated_one` holds
+/// it to them).
+#[cfg(test)]
 const REQUEST_SCHEMA: &str = include_str!("../../api/request.schema.json");
+
+/// [`REQUEST_SCHEMA`] with only the keys the check reads ([`super::schema_roles`]), as the
+/// build script writes it. A command-line run is a process of its own: generating the
+/// schema took about 1 ms of the default run's 8, reading the committed copy a tenth of
+/// that, and reading this one a quarter of that again.
+const REQUEST_SCHEMA_LEAN: &str = include_str!(concat!(env!("OUT_DIR"), "/request.lean.json"));
 
 /// The draft 2020-12 schema of `T`, once per type: the embedded copy for a run request,
 /// generated from the type otherwise.
@@ -80,7 +84,7 @@ fn schema_of<T: JsonSchema + 'static>() -> Arc<Value> {
     let mut map = cache.lock().unwrap_or_else(|p| p.into_inner());
     Arc::clone(map.entry(TypeId::of::<T>()).or_insert_with(|| {
         let embedded = (TypeId::of::<T>() == TypeId::of::<super::RunRequest>())
-            .then(|| lean(REQUEST_SCHEMA))
+            .then(|| serde_json::from_str(REQUEST_SCHEMA_LEAN).ok())
             .flatten();
         Arc::new(embedded.unwrap_or_else(generated::<T>))
     }))
@@ -92,169 +96,6 @@ fn generated<T: JsonSchema>() -> Value {
         .into_generator()
         .into_root_schema_for::<T>()
         .to_value()
-}
-
-/// The scalar cases of a [`Visitor`] that builds a [`Value`], as serde_json's own does: the
-/// same for both readers below.
-macro_rules! scalar_values {
-    () => {
-        fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
-            Ok(Value::Bool(v))
-        }
-        fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
-            Ok(Value::from(v))
-        }
-        fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
-            Ok(Value::from(v))
-        }
-        fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
-            Ok(Value::from(v))
-        }
-        fn visit_str<E>(self, v: &str) -> Result<Value, E> {
-            Ok(Value::String(v.to_string()))
-        }
-        fn visit_string<E>(self, v: String) -> Result<Value, E> {
-            Ok(Value::String(v))
-        }
-        fn visit_unit<E>(self) -> Result<Value, E> {
-            Ok(Value::Null)
-        }
-        fn visit_none<E>(self) -> Result<Value, E> {
-            Ok(Value::Null)
-        }
-    };
-}
-
-/// The keywords of a schema object that [`check`] reads; the rest (descriptions, bounds,
-/// formats, defaults: two thirds of the document) is skipped unread.
-const CHECKED_KEYWORDS: [&str; 10] = [
-    "$ref",
-    "$defs",
-    "properties",
-    "additionalProperties",
-    "items",
-    "anyOf",
-    "oneOf",
-    "allOf",
-    "type",
-    "const",
-];
-
-/// `json` as a schema with only the keywords [`check`] reads (None if it is not JSON).
-fn lean(json: &str) -> Option<Value> {
-    Lean(Role::Schema)
-        .deserialize(&mut serde_json::Deserializer::from_str(json))
-        .ok()
-}
-
-/// What a JSON value is to the schema reader.
-#[derive(Clone, Copy, PartialEq)]
-enum Role {
-    /// A schema (an object of keywords, or a boolean).
-    Schema,
-    /// An object whose every value is a schema (`properties`, `$defs`).
-    SchemaMap,
-    /// An array of schemas (`anyOf`, `oneOf`, `allOf`).
-    SchemaList,
-    /// A value read as it is (`type`, `const`, `required`).
-    Data,
-}
-
-impl Role {
-    /// The role of the value under `key` of an object in this role; None for a schema
-    /// object's key that the check does not read.
-    fn of_key(self, key: &str) -> Option<Role> {
-        Some(match (self, key) {
-            (Role::SchemaMap, _) => Role::Schema,
-            (Role::Schema, "properties" | "$defs") => Role::SchemaMap,
-            (Role::Schema, "anyOf" | "oneOf" | "allOf") => Role::SchemaList,
-            (Role::Schema, "items" | "additionalProperties") => Role::Schema,
-            (Role::Schema, k) if CHECKED_KEYWORDS.contains(&k) => Role::Data,
-            (Role::Schema, _) => return None,
-            _ => Role::Data,
-        })
-    }
-
-    /// The role of an array's items in this role.
-    fn of_item(self) -> Role {
-        if self == Role::SchemaList {
-            Role::Schema
-        } else {
-            Role::Data
-        }
-    }
-}
-
-/// Reads a schema into a [`Value`], skipping what [`check`] does not read.
-struct Lean(Role);
-
-impl<'de> DeserializeSeed<'de> for Lean {
-    type Value = Value;
-    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Value, D::Error> {
-        if self.0 == Role::Data {
-            <Value as serde::Deserialize>::deserialize(d)
-        } else {
-            d.deserialize_any(self)
-        }
-    }
-}
-
-impl<'de> Visitor<'de> for Lean {
-    type Value = Value;
-
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str("a JSON schema")
-    }
-    scalar_values!();
-
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
-        let mut items = Vec::new();
-        while let Some(v) = seq.next_element_seed(Lean(self.0.of_item()))? {
-            items.push(v);
-        }
-        Ok(Value::Array(items))
-    }
-
-    fn visit_map<A: MapAccess<'de>>(self, mut access: A) -> Result<Value, A::Error> {
-        let mut map = Map::new();
-        while let Some(key) = access.next_key_seed(Key)? {
-            match self.0.of_key(&key) {
-                Some(role) => {
-                    let value = access.next_value_seed(Lean(role))?;
-                    map.insert(key.into_owned(), value);
-                }
-                None => {
-                    access.next_value::<serde::de::IgnoredAny>()?;
-                }
-            }
-        }
-        Ok(Value::Object(map))
-    }
-}
-
-/// An object's key, borrowed from the document when it can be (a skipped key costs no
-/// allocation).
-struct Key;
-
-impl<'de> DeserializeSeed<'de> for Key {
-    type Value = Cow<'de, str>;
-    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
-        d.deserialize_str(self)
-    }
-}
-
-impl<'de> Visitor<'de> for Key {
-    type Value = Cow<'de, str>;
-
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str("a key")
-    }
-    fn visit_borrowed_str<E>(self, v: &'de str) -> Result<Self::Value, E> {
-        Ok(Cow::Borrowed(v))
-    }
-    fn visit_str<E>(self, v: &str) -> Result<Self::Value, E> {
-        Ok(Cow::Owned(v.to_string()))
-    }
 }
 
 /// A JSON pointer, formatted only when a violation is reported (not for each of the 10⁵
@@ -297,7 +138,30 @@ impl<'de> Visitor<'de> for Reader<'_> {
     fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
         f.write_str("any JSON value")
     }
-    scalar_values!();
+    fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
+        Ok(Value::Bool(v))
+    }
+    fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_str<E>(self, v: &str) -> Result<Value, E> {
+        Ok(Value::String(v.to_string()))
+    }
+    fn visit_string<E>(self, v: String) -> Result<Value, E> {
+        Ok(Value::String(v))
+    }
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_none<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
 
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
         let mut items = Vec::new();
@@ -480,7 +344,15 @@ fn check(v: &Value, s: &Value, defs: &Map<String, Value>, at: Path, out: &mut Ve
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::schema_roles::{self, Role};
     use crate::model::RunRequest;
+
+    fn lean(json: &str) -> Option<Value> {
+        Some(schema_roles::lean(
+            &serde_json::from_str(json).ok()?,
+            Role::Schema,
+        ))
+    }
 
     fn pointers(json: &str) -> Vec<String> {
         violations::<RunRequest>(json.as_bytes())
