@@ -308,10 +308,10 @@ fn run_to_stdout(
     bar: &indicatif::ProgressBar,
 ) -> Outcome {
     let out = std::cell::RefCell::new(NdjsonOut::new());
+    // Every sample comes through `samples`: each other event is flushed as it comes.
     let mut events = |ev: Event| {
         show_progress(bar, &ev);
-        let batched = matches!(ev, Event::Sample(_));
-        out.borrow_mut().line(batched, |line| ev.write_json(line))
+        out.borrow_mut().line(false, |line| ev.write_json(line))
     };
     let mut samples = |batch: &pipeline::SampleBatch| {
         let mut out = out.borrow_mut();

@@ -279,7 +279,7 @@ impl Event {
 
 /// A number as serde_json writes it: the shortest representation that round-trips, and
 /// `null` for NaN and the infinities.
-fn write_f64(out: &mut Vec<u8>, v: f64) {
+pub fn write_f64(out: &mut Vec<u8>, v: f64) {
     use serde_json::ser::Formatter;
     if v.is_finite() {
         let _ = serde_json::ser::CompactFormatter.write_f64(out, v);

@@ -24,7 +24,6 @@ use excavator_dyn::problem::Problem;
 use excavator_dyn::sweep::{self, SweepEvent};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
-use serde::Serialize;
 use std::ops::ControlFlow;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -43,13 +42,6 @@ enum Item {
     Sweep(Box<SweepEvent>),
     Measure(Box<MeasureEvent>),
     Critical(Box<CriticalStreamEvent>),
-}
-
-/// A run's sample as `Event::Sample` writes it (`"event": "sample"` first).
-#[derive(Serialize)]
-#[serde(tag = "event", rename_all = "snake_case")]
-enum SampleLine<'a> {
-    Sample(&'a excavator_dyn::events::SampleEvent),
 }
 
 /// A run's samples as they arrive, in columns: what their `sample` events carry.
@@ -142,7 +134,10 @@ impl Item {
     fn to_json(&self, columns: &Columns) -> String {
         let text = match self {
             Item::Sample(row) => {
-                serde_json::to_string(&SampleLine::Sample(&columns.view(*row).to_event()))
+                let mut line = Vec::new();
+                columns.view(*row).write_json(&mut line);
+                // JSON is UTF-8.
+                return String::from_utf8_lossy(&line).into_owned();
             }
             Item::Run(e) => serde_json::to_string(e),
             Item::Sweep(e) => serde_json::to_string(e),

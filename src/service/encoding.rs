@@ -55,12 +55,12 @@ impl Encoder {
     pub fn event(&mut self, ev: &Event, out: &mut Vec<u8>) -> Result<(), Unrepresentable> {
         match self.format {
             Format::Ndjson => {
-                write_json(out, ev);
+                ev.write_json(out);
                 out.push(b'\n');
             }
             Format::Sse => {
                 let _ = write!(out, "event: {}\ndata: ", ev.name());
-                write_json(out, ev);
+                ev.write_json(out);
                 out.extend_from_slice(b"\n\n");
             }
             // One document read when the run is over: progress has nothing to say there.
@@ -70,7 +70,7 @@ impl Encoder {
                     out.push(b',');
                 }
                 self.first = false;
-                write_json(out, ev);
+                ev.write_json(out);
             }
             Format::Csv => match ev {
                 Event::Sample(s) => {
@@ -105,14 +105,10 @@ impl Encoder {
     }
 }
 
-fn write_json(out: &mut Vec<u8>, ev: &Event) {
-    ev.write_json(out);
-}
-
 /// The shortest representation that round-trips, as in the JSON formats.
 fn write_number(out: &mut Vec<u8>, v: f64) {
     if v.is_finite() {
-        let _ = serde_json::to_writer(&mut *out, &v);
+        crate::events::write_f64(out, v);
     } else {
         let _ = write!(out, "{v}");
     }
