@@ -18,6 +18,14 @@ FROM rust:1.95.0-slim-bookworm AS builder
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
 WORKDIR /build
 
+# The binary is linked statically against glibc (crt-static, as ci/build-dist.sh builds it): no dynamic loader, no shared
+# libraries to map and relocate at start-up, a run's process ~0.5 ms faster (README,
+# Performance). `--target` (the builder's own triple) is what confines the flag to the
+# binary: without it cargo would apply it to the build scripts and proc-macros too, which
+# cannot be linked statically. Name lookups (`--addr localhost:8080`) go through glibc's
+# built-in `files` and `dns` sources, which need no shared library.
+ENV RUSTFLAGS="-C target-feature=+crt-static"
+
 # 1. Dependencies only: the manifest, the lock file and stub targets. This layer (the slow
 #    part, a few minutes on two cores) is rebuilt only when Cargo.toml or Cargo.lock
 #    change, not on every source edit. Cargo refuses a manifest whose declared
@@ -41,11 +49,11 @@ RUN mkdir -p src \
       kind != "" && /^path *=/ { path = $0; sub(/^path *= *"/, "", path); sub(/".*/, "", path) } \
       END { flush() }' Cargo.toml \
     | while read -r stub; do mkdir -p "$(dirname "$stub")"; [ -e "$stub" ] || echo 'fn main() {}' > "$stub"; done \
- && cargo build --profile dist --locked \
+ && cargo build --profile dist --locked --target "$(rustc -vV | sed -n 's/^host: //p')" \
  # Drop the stub crate's own artifacts (keep the dependencies'): COPY keeps the build
  # context's mtimes, which can be older than the stub build, and cargo would then take
  # the stub binary for up to date.
- && cargo clean --profile dist --locked -p excavator-dyn \
+ && cargo clean --profile dist --locked --target "$(rustc -vV | sed -n 's/^host: //p')" -p excavator-dyn \
  && rm -rf src benches tests examples
 
 # 2. The crate itself: everything the build reads. api/ and web/ hold files that src/
@@ -57,10 +65,12 @@ RUN mkdir -p src \
 #    them and the symbols from the image's copy (12 MB instead of 76 MB; a panic message
 #    still names its file and line, a backtrace no longer names functions).
 COPY . .
-RUN cargo build --profile dist --locked \
- # A stub binary prints nothing: make sure the real one was built.
- && target/dist/excavator-dyn --version | grep -q '^excavator-dyn ' \
- && install -s -m 0755 target/dist/excavator-dyn /usr/local/bin/excavator-dyn
+RUN host="$(rustc -vV | sed -n 's/^host: //p')" \
+ && cargo build --profile dist --locked --target "$host" \
+ # A stub binary prints nothing: make sure the real one was built, and statically linked.
+ && "target/$host/dist/excavator-dyn" --version | grep -q '^excavator-dyn ' \
+ && { ldd "target/$host/dist/excavator-dyn" 2>&1 || true; } | grep -Eq 'statically linked|not a dynamic executable' \
+ && install -s -m 0755 "target/$host/dist/excavator-dyn" /usr/local/bin/excavator-dyn
 
 # ---------------------------------------------------------------------------------------
 # Runtime. Same Debian release as the builder (glibc). ca-certificates for any outbound

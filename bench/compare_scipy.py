@@ -295,19 +295,23 @@ def direct_stats(summary):
 
 
 def default_binary():
-    """The shipped build (`cargo build --profile dist`, what the container image holds)
-    when there is one, else the release build."""
-    for profile in ("dist", "release"):
-        path = os.path.join(ROOT, "target", profile, "excavator-dyn")
-        if os.path.exists(path):
-            return path
-    return os.path.join(ROOT, "target", "release", "excavator-dyn")
+    """The shipped build when there is one (what the container image holds: the `dist`
+    profile, statically linked, built by `ci/build-dist.sh` into target/<host>/dist), else
+    a `dist` build without `--target`, else the release build."""
+    try:
+        host = subprocess.run(["rustc", "-vV"], capture_output=True, text=True).stdout
+    except FileNotFoundError:
+        host = ""
+    host = next((l.split(": ", 1)[1] for l in host.splitlines() if l.startswith("host: ")), "")
+    candidates = [os.path.join(ROOT, "target", host, "dist", "excavator-dyn")] if host else []
+    candidates += [os.path.join(ROOT, "target", p, "excavator-dyn") for p in ("dist", "release")]
+    return next((p for p in candidates if os.path.exists(p)), candidates[-1])
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--bin", default=default_binary(),
-                    help="the binary to time (default: target/dist if built, else target/release)")
+                    help="the binary to time (default: the shipped build, target/<host>/dist, if built, else target/dist, else target/release)")
     ap.add_argument("--sizes", default="60,600,2000",
                     help="chain sizes in DOF, comma-separated (e.g. 600,2000,20000)")
     ap.add_argument("--repeat", type=int, default=3)

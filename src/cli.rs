@@ -323,10 +323,12 @@ fn run_to_stdout(
 }
 
 /// Prepare a run for the command line: one system per process, so a small one keeps
-/// faer from starting its thread pool ([`crate::linalg::threads_for`]).
+/// faer from starting its thread pool ([`crate::linalg::threads_for`]), and the direct
+/// thread gets a CPU of its own ([`pipeline::spread_direct_thread`]).
 fn prepare_run(file: &str) -> Result<pipeline::Prepared, ExitCode> {
     let p = prepare(file)?;
     crate::linalg::threads_for(p.assembled.system.dofs());
+    pipeline::spread_direct_thread();
     Ok(p)
 }
 

@@ -24,6 +24,8 @@ use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 mod direct_feed;
+mod placement;
+pub use placement::spread_direct_thread;
 
 /// Eigenvector condition number above which the exact solution uses the matrix exponential.
 pub const MAX_EIGENVECTOR_CONDITION: f64 = 1e5;

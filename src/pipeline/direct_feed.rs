@@ -13,6 +13,7 @@
 //! sample then finds no one to hand it to and stops the integration (`SolveError::Stopped`).
 //! The thread is joined before the run returns.
 
+use super::placement::{self, Placed};
 use super::{SampleBatch, SAMPLE_BATCH_MAX_WAIT_S};
 use crate::model::{DirectSettings, Sampling};
 use crate::solutions::direct::{self, DirectStats};
@@ -46,6 +47,8 @@ pub(super) struct Feed<'scope> {
     n: usize,
     rx: Receiver<Chunk>,
     handle: ScopedJoinHandle<'scope, Finished>,
+    /// The run's thread keeps off the direct thread's CPU until the join (`placement`).
+    placed: Placed,
 }
 
 /// Start the direct integration of `sys` on a thread of `scope`; `None` when no thread is
@@ -61,13 +64,19 @@ pub(super) fn start<'scope, 'env>(
     let n = sys.dofs();
     let capacity = SampleBatch::capacity_for(n);
     let (tx, rx) = mpsc::sync_channel(CHANNEL_CHUNKS);
-    let handle = std::thread::Builder::new()
-        .name("direct".into())
-        .spawn_scoped(scope, move || {
-            produce(sys, y0, settings, sampling, max_steps, capacity, tx)
-        })
-        .ok()?;
-    Some(Feed { n, rx, handle })
+    let (handle, placed) = placement::spawn_beside(placement::spread(), || {
+        std::thread::Builder::new()
+            .name("direct".into())
+            .spawn_scoped(scope, move || {
+                produce(sys, y0, settings, sampling, max_steps, capacity, tx)
+            })
+    });
+    Some(Feed {
+        n,
+        rx,
+        handle: handle.ok()?,
+        placed,
+    })
 }
 
 /// The integration, its samples sent a chunk at a time: when the chunk is full, at the last
@@ -153,7 +162,9 @@ impl Feed<'_> {
         }
         // The integration stops at its next sample, if it has not finished.
         drop(self.rx);
-        match self.handle.join() {
+        let joined = self.handle.join();
+        drop(self.placed);
+        match joined {
             Ok(f) => (f.result, f.busy_s),
             Err(panic) => resume_unwind(panic),
         }

@@ -1,0 +1,193 @@
+//! Where the direct thread runs: beside the run's thread, on a CPU of its own, when the
+//! process analyses one system (the command line).
+//!
+//! A run computes on two threads at once (see `direct_feed`): the direct integration, and
+//! the run's own stages. Left to the scheduler, a virtual machine that packs tasks onto few
+//! virtual CPUs (as this project's machines do) keeps both on one CPU, taking turns, while
+//! the other CPU idles: the direct integration then waits for the run's thread at every
+//! hand-over, and the two threads' work adds up on the critical path. A process that runs
+//! one system therefore asks for the spread ([`spread_direct_thread`]): the direct thread is
+//! started on another CPU the process may use, and the run's thread keeps off that CPU until
+//! the direct thread ends. The service does not: its runs share the CPUs among themselves,
+//! and the scheduler places them. The measurements are in the README (Performance).
+//!
+//! The spread is set through the CPU affinity masks, by inheritance: the run's thread narrows
+//! its own mask to the chosen CPU, starts the thread (which inherits that mask, so it starts
+//! on that CPU rather than waiting for a turn on the run's), and takes the rest of its mask
+//! back. A process that may use one CPU only, a failed call, or another operating system:
+//! the thread is started as it would be otherwise.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static SPREAD: AtomicBool = AtomicBool::new(false);
+
+/// For a process that analyses one system (the command line): start every later run's
+/// direct thread on a CPU of its own.
+pub fn spread_direct_thread() {
+    SPREAD.store(true, Ordering::Relaxed);
+}
+
+/// While alive, the run's thread keeps off the direct thread's CPU; dropped (once the direct
+/// thread has been joined), the thread's own mask is back as it was.
+pub(super) struct Placed {
+    #[cfg(target_os = "linux")]
+    restore: Option<linux::CpuSet>,
+}
+
+impl Drop for Placed {
+    fn drop(&mut self) {
+        #[cfg(target_os = "linux")]
+        if let Some(mask) = &self.restore {
+            linux::set_own(mask);
+        }
+    }
+}
+
+/// Whether the process asked for the spread.
+pub(super) fn spread() -> bool {
+    SPREAD.load(Ordering::Relaxed)
+}
+
+/// Call `spawn` (which starts one thread) so that, with `spread` and two CPUs to use, the new
+/// thread starts on another CPU than the calling thread's.
+pub(super) fn spawn_beside<T>(spread: bool, spawn: impl FnOnce() -> T) -> (T, Placed) {
+    #[cfg(not(target_os = "linux"))]
+    let _ = spread;
+    #[cfg(target_os = "linux")]
+    if spread {
+        if let Some((restore, theirs)) = linux::narrow_to_another_cpu() {
+            let spawned = spawn();
+            // The run's thread: everything it had but the new thread's CPU.
+            let mut rest = restore.clone();
+            rest.clear(theirs);
+            linux::set_own(&rest);
+            return (
+                spawned,
+                Placed {
+                    restore: Some(restore),
+                },
+            );
+        }
+    }
+    (
+        spawn(),
+        Placed {
+            #[cfg(target_os = "linux")]
+            restore: None,
+        },
+    )
+}
+
+#[cfg(target_os = "linux")]
+mod linux {
+    /// A thread's CPU affinity mask.
+    #[derive(Clone)]
+    pub(super) struct CpuSet(libc::cpu_set_t);
+
+    const SIZE: usize = std::mem::size_of::<libc::cpu_set_t>();
+
+    impl CpuSet {
+        fn empty() -> Self {
+            // SAFETY: `cpu_set_t` is a plain array of integers; all zeros is the empty set.
+            CpuSet(unsafe { std::mem::zeroed() })
+        }
+        pub(super) fn contains(&self, cpu: usize) -> bool {
+            // SAFETY: `cpu` is below CPU_SETSIZE (the callers' loops and `only_cpu`), the
+            // bound the macro's bit index needs.
+            cpu < libc::CPU_SETSIZE as usize && unsafe { libc::CPU_ISSET(cpu, &self.0) }
+        }
+        fn insert(&mut self, cpu: usize) {
+            if cpu < libc::CPU_SETSIZE as usize {
+                // SAFETY: as in `contains`.
+                unsafe { libc::CPU_SET(cpu, &mut self.0) }
+            }
+        }
+        pub(super) fn clear(&mut self, cpu: usize) {
+            if cpu < libc::CPU_SETSIZE as usize {
+                // SAFETY: as in `contains`.
+                unsafe { libc::CPU_CLR(cpu, &mut self.0) }
+            }
+        }
+        fn cpus(&self) -> impl Iterator<Item = usize> + '_ {
+            (0..libc::CPU_SETSIZE as usize).filter(|&c| self.contains(c))
+        }
+    }
+
+    /// The calling thread's mask (every CPU if it cannot be read: nothing is then narrowed).
+    pub(super) fn own() -> CpuSet {
+        let mut set = CpuSet::empty();
+        // SAFETY: the pointer is to a live `cpu_set_t` of the size passed; pid 0 is the
+        // calling thread.
+        if unsafe { libc::sched_getaffinity(0, SIZE, &mut set.0) } != 0 {
+            return CpuSet::empty();
+        }
+        set
+    }
+
+    pub(super) fn set_own(set: &CpuSet) -> bool {
+        // SAFETY: as in `own`; the kernel only reads the set.
+        unsafe { libc::sched_setaffinity(0, SIZE, &set.0) == 0 }
+    }
+
+    /// Narrow the calling thread to one allowed CPU other than the one it runs on (the next
+    /// one up, wrapping: processes on different CPUs pick different ones). Returns the mask
+    /// it had and the CPU taken, or `None` (nothing changed) when there is no other CPU.
+    pub(super) fn narrow_to_another_cpu() -> Option<(CpuSet, usize)> {
+        let mask = own();
+        // SAFETY: no arguments; returns the CPU the calling thread runs on, or -1.
+        let here = usize::try_from(unsafe { libc::sched_getcpu() }).ok()?;
+        let allowed: Vec<usize> = mask.cpus().collect();
+        let other = allowed
+            .iter()
+            .copied()
+            .find(|&c| c > here)
+            .or_else(|| allowed.iter().copied().find(|&c| c != here))?;
+        let mut one = CpuSet::empty();
+        one.insert(other);
+        set_own(&one).then_some((mask, other))
+    }
+}
+
+#[cfg(all(test, target_os = "linux"))]
+mod tests {
+    use super::*;
+
+    /// The new thread runs on a CPU of its own, the caller keeps off it while the guard
+    /// lives, and the caller's mask is the same as before once the guard drops.
+    #[test]
+    fn the_direct_thread_gets_a_cpu_of_its_own_and_the_mask_comes_back() {
+        let before: Vec<usize> = linux_cpus(&linux::own());
+        std::thread::spawn(move || {
+            let start = linux_cpus(&linux::own());
+            let (handle, placed) =
+                spawn_beside(true, || std::thread::spawn(|| linux_cpus(&linux::own())));
+            let theirs = handle.join().unwrap();
+            let ours = linux_cpus(&linux::own());
+            drop(placed);
+            let after = linux_cpus(&linux::own());
+            assert_eq!(after, start, "the mask is restored");
+            if start.len() >= 2 {
+                assert_eq!(theirs.len(), 1, "the new thread has one CPU: {theirs:?}");
+                assert!(!ours.contains(&theirs[0]), "{ours:?} keeps off {theirs:?}");
+                assert_eq!(ours.len() + 1, start.len());
+            } else {
+                assert_eq!(theirs, start);
+            }
+            // Without the spread nothing is narrowed.
+            let (handle, placed) =
+                spawn_beside(false, || std::thread::spawn(|| linux_cpus(&linux::own())));
+            assert_eq!(handle.join().unwrap(), start);
+            assert_eq!(linux_cpus(&linux::own()), start);
+            drop(placed);
+        })
+        .join()
+        .unwrap();
+        assert_eq!(linux_cpus(&linux::own()), before);
+    }
+
+    fn linux_cpus(set: &linux::CpuSet) -> Vec<usize> {
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| set.contains(c))
+            .collect()
+    }
+}
