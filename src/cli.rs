@@ -396,6 +396,20 @@ fn exit_for(outcome: Outcome) -> ExitCode {
 }
 
 /// Run the command line.
+/// `excavator-dyn run FILE`, the command line's hot path (a CI job's or a script's one
+/// run per process), without clap: the same [`Cli`] clap builds from these arguments, and
+/// `None` for every other command line, which clap then parses. Clap's parser costs a run
+/// ~0.3 ms of its start-up, most of it the first touch of its code (README, Performance).
+pub fn run_fast_path(args: impl IntoIterator<Item = std::ffi::OsString>) -> Option<Cli> {
+    let mut args = args.into_iter().skip(1);
+    let (command, file) = (args.next()?, args.next()?);
+    let file = file.into_string().ok()?;
+    let plain = file == "-" || !(file.is_empty() || file.starts_with('-'));
+    (command == "run" && plain && args.next().is_none()).then_some(Cli {
+        command: Command::Run { file },
+    })
+}
+
 pub fn main_with(cli: Cli) -> ExitCode {
     match cli.command {
         Command::Serve(args) => match crate::service::serve(args) {
@@ -553,6 +567,48 @@ pub fn main_with(cli: Cli) -> ExitCode {
                     ExitCode::from(1)
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fast path takes exactly the command lines it can build as clap would, and builds
+    /// them the same; everything else is left to clap.
+    #[test]
+    fn the_run_fast_path_builds_what_clap_builds() {
+        let taken = [
+            &["run", "request.json"][..],
+            &["run", "-"],
+            &["run", "dir/ä b.json"],
+        ];
+        let left = [
+            &[][..],
+            &["run"],
+            &["run", ""],
+            &["run", "--help"],
+            &["run", "-x"],
+            &["run", "--", "a.json"],
+            &["run", "a.json", "b.json"],
+            &["modes", "a.json"],
+            &["serve"],
+            &["--version"],
+        ];
+        let argv = |a: &[&str]| {
+            std::iter::once("excavator-dyn")
+                .chain(a.iter().copied())
+                .map(std::ffi::OsString::from)
+                .collect::<Vec<_>>()
+        };
+        for a in taken {
+            let fast = run_fast_path(argv(a)).unwrap_or_else(|| panic!("{a:?} not taken"));
+            let clap = Cli::try_parse_from(argv(a)).unwrap();
+            assert_eq!(format!("{fast:?}"), format!("{clap:?}"), "{a:?}");
+        }
+        for a in left {
+            assert!(run_fast_path(argv(a)).is_none(), "{a:?} taken");
         }
     }
 }

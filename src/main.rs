@@ -1,5 +1,7 @@
 use clap::Parser;
+use excavator_dyn::cli::{self, Cli};
 
 fn main() -> std::process::ExitCode {
-    excavator_dyn::cli::main_with(excavator_dyn::cli::Cli::parse())
+    let cli = cli::run_fast_path(std::env::args_os()).unwrap_or_else(Cli::parse);
+    cli::main_with(cli)
 }
