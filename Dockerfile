@@ -62,7 +62,7 @@ RUN mkdir -p src \
 #    yet is simply absent), so `COPY . .` sends nothing else.
 #    The `dist` profile is `release` with whole-program optimization (Cargo.toml says what
 #    it buys and costs); it keeps release's line tables (`debug = 1`): `install -s` strips
-#    them and the symbols from the image's copy (12 MB instead of 76 MB; a panic message
+#    them and the symbols from the image's copy (12 MB instead of 57 MB; a panic message
 #    still names its file and line, a backtrace no longer names functions).
 COPY . .
 RUN host="$(rustc -vV | sed -n 's/^host: //p')" \
