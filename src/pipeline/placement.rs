@@ -91,9 +91,9 @@ mod linux {
             // SAFETY: `cpu_set_t` is a plain array of integers; all zeros is the empty set.
             CpuSet(unsafe { std::mem::zeroed() })
         }
-        pub(super) fn contains(&self, cpu: usize) -> bool {
-            // SAFETY: `cpu` is below CPU_SETSIZE (the callers' loops and `only_cpu`), the
-            // bound the macro's bit index needs.
+        fn contains(&self, cpu: usize) -> bool {
+            // SAFETY: `cpu` is below CPU_SETSIZE (checked first), the bound the macro's
+            // bit index needs.
             cpu < libc::CPU_SETSIZE as usize && unsafe { libc::CPU_ISSET(cpu, &self.0) }
         }
         fn insert(&mut self, cpu: usize) {
@@ -108,12 +108,13 @@ mod linux {
                 unsafe { libc::CPU_CLR(cpu, &mut self.0) }
             }
         }
-        fn cpus(&self) -> impl Iterator<Item = usize> + '_ {
+        pub(super) fn cpus(&self) -> impl Iterator<Item = usize> + '_ {
             (0..libc::CPU_SETSIZE as usize).filter(|&c| self.contains(c))
         }
     }
 
-    /// The calling thread's mask (every CPU if it cannot be read: nothing is then narrowed).
+    /// The calling thread's mask (empty if it cannot be read: no other CPU is then found, and
+    /// nothing is narrowed).
     pub(super) fn own() -> CpuSet {
         let mut set = CpuSet::empty();
         // SAFETY: the pointer is to a live `cpu_set_t` of the size passed; pid 0 is the
@@ -186,8 +187,6 @@ mod tests {
     }
 
     fn linux_cpus(set: &linux::CpuSet) -> Vec<usize> {
-        (0..libc::CPU_SETSIZE as usize)
-            .filter(|&c| set.contains(c))
-            .collect()
+        set.cpus().collect()
     }
 }
