@@ -18,12 +18,13 @@ FROM rust:1.95.0-slim-bookworm AS builder
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
 WORKDIR /build
 
-# The binary is linked statically against glibc (crt-static, as ci/build-dist.sh builds it): no dynamic loader, no shared
-# libraries to map and relocate at start-up, a run's process ~0.5 ms faster (README,
-# Performance). `--target` (the builder's own triple) is what confines the flag to the
-# binary: without it cargo would apply it to the build scripts and proc-macros too, which
-# cannot be linked statically. Name lookups (`--addr localhost:8080`) go through glibc's
-# built-in `files` and `dns` sources, which need no shared library.
+# The binary is linked statically against glibc (crt-static), as ci/build-dist.sh builds it:
+# no dynamic loader, no shared libraries to map and relocate at start-up (a `run` process
+# takes 316 page faults instead of 440, and 0.2-0.6 ms less; README, Performance).
+# `--target` (the builder's own triple) is what confines the flag to the binary: without
+# it cargo would apply it to the build scripts and proc-macros too, which cannot be linked
+# statically. Name lookups (`--addr localhost:8080`) go through glibc's built-in `files`
+# and `dns` sources, which need no shared library.
 ENV RUSTFLAGS="-C target-feature=+crt-static"
 
 # 1. Dependencies only: the manifest, the lock file and stub targets. This layer (the slow
