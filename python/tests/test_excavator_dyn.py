@@ -233,49 +233,21 @@ def test_ctrl_c_while_iterating_events_cancels(make_chain):
 
 # -- threads --------------------------------------------------------------------------------
 
-def test_two_threads_take_less_wall_time_than_in_sequence(make_chain):
-    req = make_chain(60, 8.0)
-
-    def job():
-        r = ed.run(req)
-        assert r.summary["samples"] == len(r.t)
-
-    def sequence():
-        job()
-        job()
-
-    def two_threads():
-        threads = [threading.Thread(target=job) for _ in range(2)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-
-    def clock(fn):
-        t0 = time.perf_counter()
-        fn()
-        return time.perf_counter() - t0
-
-    def cpu():
-        return time.process_time()
-
-    if (os.cpu_count() or 1) < 2:
-        pytest.skip("one CPU: nothing to run in parallel on")
-    job()  # warm-up
-    # Interleaved, so that a change of load on the machine meets both alike.
-    sequential = parallel = cpu_sequential = 0.0
-    for _ in range(3):
-        c0 = cpu()
-        sequential += clock(sequence)
-        cpu_sequential += cpu() - c0
-        parallel += clock(two_threads)
-    if cpu_sequential < 0.7 * sequential:
-        # The runs in sequence did not even get one core: other work fills the machine,
-        # and a second thread cannot get more (wall times compare nothing then).
-        pytest.skip(f"this process got {cpu_sequential / sequential:.0%} of one core in sequence")
-    # Two runs at once on two cores: about half the sequential time. A computation that
-    # held the GIL would take as long as the sequence (ratio about 1).
-    assert parallel < 0.8 * sequential, (parallel, sequential)
+def test_two_runs_compute_at_the_same_time(make_chain):
+    """Two runs of one process progress together: each has streamed samples while the other
+    is still running (a lock around the pipeline, or a run that held the GIL, would keep the
+    second at none until the first ended). No wall time is compared: on a machine that
+    packs threads onto one CPU, a speed-up says nothing about the code."""
+    runs = [ed.run(make_chain(60, 100.0, rtol=1e-10)) for _ in range(2)]
+    try:
+        assert wait_for(lambda: all(len(r._source) > 10 for r in runs), 30.0)
+        assert not any(r.done for r in runs)
+    finally:
+        for r in runs:
+            r.cancel()
+    for r in runs:
+        r.wait()
+        assert r.status == "cancelled"
 
 
 # -- the client against the release server --------------------------------------------------
