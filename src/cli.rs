@@ -395,7 +395,6 @@ fn exit_for(outcome: Outcome) -> ExitCode {
     }
 }
 
-/// Run the command line.
 /// `excavator-dyn run FILE`, the command line's hot path (a CI job's or a script's one
 /// run per process), without clap: the same [`Cli`] clap builds from these arguments, and
 /// `None` for every other command line, which clap then parses. Clap's parser costs a run
@@ -410,6 +409,7 @@ pub fn run_fast_path(args: impl IntoIterator<Item = std::ffi::OsString>) -> Opti
     })
 }
 
+/// Run the command line.
 pub fn main_with(cli: Cli) -> ExitCode {
     match cli.command {
         Command::Serve(args) => match crate::service::serve(args) {
