@@ -24,7 +24,8 @@ WORKDIR /build
 # `--target` (the builder's own triple) is what confines the flag to the binary: without
 # it cargo would apply it to the build scripts and proc-macros too, which cannot be linked
 # statically. Name lookups (`--addr localhost:8080`) go through glibc's built-in `files`
-# and `dns` sources, which need no shared library.
+# and `dns` sources, which need no shared library. A static build also gets its code
+# ordered (build.rs hands lld src/text-order.txt: the functions a run executes together).
 ENV RUSTFLAGS="-C target-feature=+crt-static"
 
 # 1. Dependencies only: the manifest, the lock file and stub targets. This layer (the slow

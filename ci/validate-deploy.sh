@@ -78,7 +78,7 @@ step "lint"
 # Dockerfile itself, next to their reason.
 run_check "hadolint Dockerfile" "$venv/bin/hadolint" --failure-threshold style Dockerfile
 run_check "shellcheck deploy scripts" "$venv/bin/shellcheck" --severity=style \
-  ci/validate-deploy.sh ci/build-dist.sh deploy/render-sweep.sh
+  ci/validate-deploy.sh ci/build-dist.sh ci/text-order.sh deploy/render-sweep.sh
 
 # ---------------------------------------------------------------------------------------
 step "Kubernetes manifests"
