@@ -242,10 +242,20 @@ fn timings_account_for_the_run() {
         if !ran {
             assert_eq!(t.direct_s, 0.0);
         }
-        let sum: f64 = stages.iter().map(|(_, v)| v).sum::<f64>() + t.direct_s;
+        // The run's own stages follow one another; the direct integration runs beside them
+        // on its own thread (`Timings`: the stages with it can add up to more than the wall
+        // time), so it is bounded by the wall time on its own.
+        let bound = s.wall_time_s * 1.001 + 1e-6;
+        let sum: f64 = stages.iter().map(|(_, v)| v).sum::<f64>();
         assert!(
-            sum <= s.wall_time_s * 1.001 + 1e-6,
+            sum <= bound,
             "{method}: stages {sum} s > wall time {} s",
+            s.wall_time_s
+        );
+        assert!(
+            t.direct_s <= bound,
+            "{method}: direct_s {} s > wall time {} s",
+            t.direct_s,
             s.wall_time_s
         );
     }
