@@ -35,8 +35,27 @@ fn order_text() {
     let static_crt = cfg("CARGO_CFG_TARGET_FEATURE")
         .split(',')
         .any(|f| f == "crt-static");
-    let lld_default = cfg("TARGET") == "x86_64-unknown-linux-gnu";
-    if !(static_crt && lld_default && Path::new(ORDER).exists()) {
+    if !static_crt || !Path::new(ORDER).exists() {
+        return;
+    }
+    // rustc links x86_64-unknown-linux-gnu with its own lld from 1.90 on (Cargo.toml's
+    // floor is older); a build that picks its own linker may not take lld's flags.
+    let rustc = cfg("RUSTC");
+    let version = std::process::Command::new(if rustc.is_empty() { "rustc" } else { &rustc })
+        .arg("--version")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
+        .unwrap_or_default();
+    let minor = version
+        .split_whitespace()
+        .nth(1)
+        .and_then(|v| v.split('.').nth(1))
+        .and_then(|m| m.parse::<u32>().ok())
+        .unwrap_or(0);
+    let flags = cfg("CARGO_ENCODED_RUSTFLAGS");
+    let own_linker = flags.contains("linker") || flags.contains("fuse-ld");
+    let lld_default = cfg("TARGET") == "x86_64-unknown-linux-gnu" && minor >= 90 && !own_linker;
+    if !lld_default {
         return;
     }
     let dir = std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR");
