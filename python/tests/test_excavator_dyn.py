@@ -220,12 +220,14 @@ def test_ctrl_c_cancels_a_run_within_half_a_second(make_chain):
 
 def test_ctrl_c_while_iterating_events_cancels(make_chain):
     r = ed.run(make_chain(60, 100.0, rtol=1e-10))
-    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
     seen = 0
     with pytest.raises(KeyboardInterrupt):
-        for _ in r.events:
+        for e in r.events:
             seen += 1
+            # Ctrl-C at the first sample, while the run goes on (a timer of 0.3 s raced
+            # a run that a fast machine finished before it).
+            if e["event"] == "sample":
+                os.kill(os.getpid(), signal.SIGINT)
     t0 = time.monotonic()
     assert wait_for(lambda: r.done, 0.5)
     assert time.monotonic() - t0 < 0.5 and r.status == "cancelled" and seen > 0
