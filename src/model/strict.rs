@@ -13,11 +13,12 @@ use crate::error::Violation;
 use schemars::generate::SchemaSettings;
 use schemars::JsonSchema;
 use serde::de::{DeserializeSeed, MapAccess, SeqAccess, Visitor};
-use serde_json::{Map, Value};
+use serde_json::{Number, Value};
 use std::any::TypeId;
-use std::collections::HashMap;
+use std::borrow::Cow;
+use std::collections::{BTreeSet, HashMap};
 use std::fmt;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Mutex, OnceLock};
 
 /// Violations reported before the check stops.
 const MAX_REPORTED: usize = 100;
@@ -26,28 +27,23 @@ const MAX_REPORTED: usize = 100;
 /// but recursive types would make a reference chain endless).
 const MAX_SCHEMA_DEPTH: usize = 64;
 
+/// Keys of an object compared one by one for a duplicate up to this many; a larger object
+/// keeps a set of them.
+const LINEAR_DUPLICATE_SCAN: usize = 16;
+
 /// Violations of `bytes` as a `T`: duplicate keys and arrays in place of objects. `bytes`
 /// is already known to be JSON of `T`'s shape (serde accepted it).
 pub fn violations<T: JsonSchema + 'static>(bytes: &[u8]) -> Vec<Violation> {
     let mut out = Vec::new();
-    let mut de = serde_json::Deserializer::from_slice(bytes);
-    let Ok(value) = (Reader {
-        path: Path::Root,
-        out: &mut out,
-    })
-    .deserialize(&mut de) else {
+    let Ok(value) = read(bytes, &mut out) else {
         return out;
     };
     if !out.is_empty() {
         return out;
     }
     let schema = schema_of::<T>();
-    let empty = Map::new();
-    let defs = schema
-        .get("$defs")
-        .and_then(Value::as_object)
-        .unwrap_or(&empty);
-    check(&value, &schema, defs, Path::Root, &mut out);
+    let defs = schema.get("$defs").and_then(Json::as_object).unwrap_or(&[]);
+    check(&value, schema, defs, Path::Root, &mut out);
     out
 }
 
@@ -55,13 +51,18 @@ pub fn violations<T: JsonSchema + 'static>(bytes: &[u8]) -> Vec<Violation> {
 /// not JSON).
 pub fn duplicates(bytes: &[u8]) -> Vec<Violation> {
     let mut out = Vec::new();
-    let mut de = serde_json::Deserializer::from_slice(bytes);
-    let _ = (Reader {
-        path: Path::Root,
-        out: &mut out,
-    })
-    .deserialize(&mut de);
+    let _ = read(bytes, &mut out);
     out
+}
+
+/// `bytes` as a [`Json`] tree, every duplicate key recorded in `out` with its pointer.
+fn read<'de>(bytes: &'de [u8], out: &mut Vec<Violation>) -> Result<Json<'de>, serde_json::Error> {
+    let mut de = serde_json::Deserializer::from_slice(bytes);
+    Reader {
+        path: Path::Root,
+        out,
+    }
+    .deserialize(&mut de)
 }
 
 /// The committed `api/request.schema.json`: the draft 2020-12 schema of a run request,
@@ -76,18 +77,23 @@ const REQUEST_SCHEMA: &str = include_str!("../../api/request.schema.json");
 /// that, and reading this one a quarter of that again.
 const REQUEST_SCHEMA_LEAN: &str = include_str!(concat!(env!("OUT_DIR"), "/request.lean.json"));
 
-/// The draft 2020-12 schema of `T`, once per type: the embedded copy for a run request,
+/// The draft 2020-12 schema of `T`, read once per type and kept for the process: the
+/// embedded copy for a run request (its keys and strings borrowed from the binary),
 /// generated from the type otherwise.
-fn schema_of<T: JsonSchema + 'static>() -> Arc<Value> {
-    static CACHE: OnceLock<Mutex<HashMap<TypeId, Arc<Value>>>> = OnceLock::new();
+fn schema_of<T: JsonSchema + 'static>() -> &'static Json<'static> {
+    static CACHE: OnceLock<Mutex<HashMap<TypeId, &'static Json<'static>>>> = OnceLock::new();
     let cache = CACHE.get_or_init(Default::default);
     let mut map = cache.lock().unwrap_or_else(|p| p.into_inner());
-    Arc::clone(map.entry(TypeId::of::<T>()).or_insert_with(|| {
-        let embedded = (TypeId::of::<T>() == TypeId::of::<super::RunRequest>())
-            .then(|| serde_json::from_str(REQUEST_SCHEMA_LEAN).ok())
-            .flatten();
-        Arc::new(embedded.unwrap_or_else(generated::<T>))
-    }))
+    map.entry(TypeId::of::<T>()).or_insert_with(|| {
+        let text: &'static str = if TypeId::of::<T>() == TypeId::of::<super::RunRequest>() {
+            REQUEST_SCHEMA_LEAN
+        } else {
+            // Once per type for the life of the process, as the cache itself.
+            Box::leak(generated::<T>().to_string().into_boxed_str())
+        };
+        let schema = read(text.as_bytes(), &mut Vec::new()).unwrap_or(Json::Bool(true));
+        Box::leak(Box::new(schema))
+    })
 }
 
 /// The draft 2020-12 schema of `T`, from the type.
@@ -96,6 +102,74 @@ fn generated<T: JsonSchema>() -> Value {
         .into_generator()
         .into_root_schema_for::<T>()
         .to_value()
+}
+
+/// A JSON value as the check reads it: an object's entries sorted by key (the order
+/// serde_json's map iterates in), strings borrowed from the document where they have no
+/// escapes. Much less to build than a [`Value`], whose every object is a B-tree of owned
+/// keys (the embedded schema's took ~150 kB of heap).
+#[derive(Debug, Clone, PartialEq)]
+enum Json<'a> {
+    Null,
+    Bool(bool),
+    Number(Number),
+    String(Cow<'a, str>),
+    Array(Vec<Json<'a>>),
+    Object(Vec<(Cow<'a, str>, Json<'a>)>),
+}
+
+impl<'a> Json<'a> {
+    fn as_object(&self) -> Option<&[(Cow<'a, str>, Json<'a>)]> {
+        match self {
+            Json::Object(entries) => Some(entries),
+            _ => None,
+        }
+    }
+
+    fn as_array(&self) -> Option<&[Json<'a>]> {
+        match self {
+            Json::Array(items) => Some(items),
+            _ => None,
+        }
+    }
+
+    fn as_str(&self) -> Option<&str> {
+        match self {
+            Json::String(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// The value under `key` of an object.
+    fn get(&self, key: &str) -> Option<&Json<'a>> {
+        get(self.as_object()?, key)
+    }
+
+    /// The same value as a [`Value`].
+    #[cfg(test)]
+    fn to_value(&self) -> Value {
+        match self {
+            Json::Null => Value::Null,
+            Json::Bool(b) => Value::Bool(*b),
+            Json::Number(n) => Value::Number(n.clone()),
+            Json::String(s) => Value::String(s.to_string()),
+            Json::Array(items) => Value::Array(items.iter().map(Json::to_value).collect()),
+            Json::Object(entries) => Value::Object(
+                entries
+                    .iter()
+                    .map(|(k, v)| (k.to_string(), v.to_value()))
+                    .collect(),
+            ),
+        }
+    }
+}
+
+/// The value under `key` among an object's sorted entries.
+fn get<'e, 'a>(entries: &'e [(Cow<'a, str>, Json<'a>)], key: &str) -> Option<&'e Json<'a>> {
+    entries
+        .binary_search_by(|(k, _)| k.as_ref().cmp(key))
+        .ok()
+        .map(|i| &entries[i].1)
 }
 
 /// A JSON pointer, formatted only when a violation is reported (not for each of the 10⁵
@@ -119,51 +193,81 @@ impl fmt::Display for Path<'_> {
     }
 }
 
-/// Builds a [`Value`] like serde_json does, recording every duplicate key with its pointer.
+/// Builds a [`Json`] tree, recording every duplicate key with its pointer.
 struct Reader<'a> {
     path: Path<'a>,
     out: &'a mut Vec<Violation>,
 }
 
 impl<'de> DeserializeSeed<'de> for Reader<'_> {
-    type Value = Value;
-    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Value, D::Error> {
+    type Value = Json<'de>;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Json<'de>, D::Error> {
         d.deserialize_any(self)
     }
 }
 
+/// An object key, borrowed from the document where it has no escapes.
+struct Key;
+
+impl<'de> DeserializeSeed<'de> for Key {
+    type Value = Cow<'de, str>;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+        d.deserialize_str(self)
+    }
+}
+
+impl<'de> Visitor<'de> for Key {
+    type Value = Cow<'de, str>;
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("an object key")
+    }
+    fn visit_borrowed_str<E>(self, v: &'de str) -> Result<Self::Value, E> {
+        Ok(Cow::Borrowed(v))
+    }
+    fn visit_str<E>(self, v: &str) -> Result<Self::Value, E> {
+        Ok(Cow::Owned(v.to_string()))
+    }
+    fn visit_string<E>(self, v: String) -> Result<Self::Value, E> {
+        Ok(Cow::Owned(v))
+    }
+}
+
 impl<'de> Visitor<'de> for Reader<'_> {
-    type Value = Value;
+    type Value = Json<'de>;
 
     fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
         f.write_str("any JSON value")
     }
-    fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
-        Ok(Value::Bool(v))
+    fn visit_bool<E>(self, v: bool) -> Result<Self::Value, E> {
+        Ok(Json::Bool(v))
     }
-    fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
-        Ok(Value::from(v))
+    fn visit_i64<E>(self, v: i64) -> Result<Self::Value, E> {
+        Ok(Json::Number(v.into()))
     }
-    fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
-        Ok(Value::from(v))
+    fn visit_u64<E>(self, v: u64) -> Result<Self::Value, E> {
+        Ok(Json::Number(v.into()))
     }
-    fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
-        Ok(Value::from(v))
+    fn visit_f64<E>(self, v: f64) -> Result<Self::Value, E> {
+        Ok(Number::from_f64(v).map_or(Json::Null, Json::Number))
     }
-    fn visit_str<E>(self, v: &str) -> Result<Value, E> {
-        Ok(Value::String(v.to_string()))
+    fn visit_borrowed_str<E>(self, v: &'de str) -> Result<Self::Value, E> {
+        Ok(Json::String(Cow::Borrowed(v)))
     }
-    fn visit_string<E>(self, v: String) -> Result<Value, E> {
-        Ok(Value::String(v))
+    fn visit_str<E>(self, v: &str) -> Result<Self::Value, E> {
+        Ok(Json::String(Cow::Owned(v.to_string())))
     }
-    fn visit_unit<E>(self) -> Result<Value, E> {
-        Ok(Value::Null)
+    fn visit_string<E>(self, v: String) -> Result<Self::Value, E> {
+        Ok(Json::String(Cow::Owned(v)))
     }
-    fn visit_none<E>(self) -> Result<Value, E> {
-        Ok(Value::Null)
+    fn visit_unit<E>(self) -> Result<Self::Value, E> {
+        Ok(Json::Null)
+    }
+    fn visit_none<E>(self) -> Result<Self::Value, E> {
+        Ok(Json::Null)
     }
 
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
         let mut items = Vec::new();
         loop {
             let seed = Reader {
@@ -175,26 +279,49 @@ impl<'de> Visitor<'de> for Reader<'_> {
                 None => break,
             }
         }
-        Ok(Value::Array(items))
+        Ok(Json::Array(items))
     }
 
-    fn visit_map<A: MapAccess<'de>>(self, mut access: A) -> Result<Value, A::Error> {
-        let mut map = Map::new();
-        while let Some(key) = access.next_key::<String>()? {
+    fn visit_map<A: MapAccess<'de>>(self, mut access: A) -> Result<Self::Value, A::Error> {
+        let mut entries: Vec<(Cow<'de, str>, Json<'de>)> = Vec::new();
+        // The keys so far, once there are too many to compare one by one.
+        let mut seen: Option<BTreeSet<Cow<'de, str>>> = None;
+        while let Some(key) = access.next_key_seed(Key)? {
             let path = Path::Key(&self.path, &key);
             let value = access.next_value_seed(Reader {
                 path,
                 out: &mut *self.out,
             })?;
-            if map.contains_key(&key) && self.out.len() < MAX_REPORTED {
-                self.out.push(Violation::new(
-                    path.to_string(),
-                    format!("duplicate key {key:?}: each key may appear once in an object"),
-                ));
+            let duplicate = match &mut seen {
+                Some(set) => !set.insert(key.clone()),
+                None => {
+                    let duplicate = entries.iter().any(|(k, _)| *k == key);
+                    if entries.len() >= LINEAR_DUPLICATE_SCAN {
+                        let mut set: BTreeSet<_> = entries.iter().map(|(k, _)| k.clone()).collect();
+                        set.insert(key.clone());
+                        seen = Some(set);
+                    }
+                    duplicate
+                }
+            };
+            if duplicate {
+                if self.out.len() < MAX_REPORTED {
+                    self.out.push(Violation::new(
+                        path.to_string(),
+                        format!("duplicate key {key:?}: each key may appear once in an object"),
+                    ));
+                }
+                // As serde_json's map: the last value stands.
+                if let Some(slot) = entries.iter_mut().find(|(k, _)| *k == key) {
+                    slot.1 = value;
+                }
+                continue;
             }
-            map.insert(key, value);
+            entries.push((key, value));
         }
-        Ok(Value::Object(map))
+        // A stable sort: already sorted (a schema written by serde_json) costs one pass.
+        entries.sort_by(|a, b| a.0.cmp(&b.0));
+        Ok(Json::Object(entries))
     }
 }
 
@@ -204,15 +331,20 @@ enum Kind {
     Object,
 }
 
-fn resolve<'s>(s: &'s Value, defs: &'s Map<String, Value>) -> Option<&'s Value> {
+type Defs<'s> = [(Cow<'s, str>, Json<'s>)];
+
+fn resolve<'s>(s: &'s Json<'s>, defs: &'s Defs<'s>) -> Option<&'s Json<'s>> {
     let r = s.get("$ref")?.as_str()?;
-    defs.get(r.strip_prefix("#/$defs/")?)
+    get(defs, r.strip_prefix("#/$defs/")?)
 }
 
 /// Whether schema `s` admits a value of `kind` (true when it does not say).
-fn admits(s: &Value, defs: &Map<String, Value>, kind: Kind, depth: usize) -> bool {
+fn admits(s: &Json, defs: &Defs, kind: Kind, depth: usize) -> bool {
     let Some(m) = s.as_object() else {
-        return s.as_bool().unwrap_or(true);
+        return match s {
+            Json::Bool(b) => *b,
+            _ => true,
+        };
     };
     if depth > MAX_SCHEMA_DEPTH {
         return true;
@@ -223,13 +355,13 @@ fn admits(s: &Value, defs: &Map<String, Value>, kind: Kind, depth: usize) -> boo
         }
     }
     for key in ["anyOf", "oneOf"] {
-        if let Some(branches) = m.get(key).and_then(Value::as_array) {
+        if let Some(branches) = get(m, key).and_then(Json::as_array) {
             if !branches.iter().any(|b| admits(b, defs, kind, depth + 1)) {
                 return false;
             }
         }
     }
-    if let Some(branches) = m.get("allOf").and_then(Value::as_array) {
+    if let Some(branches) = get(m, "allOf").and_then(Json::as_array) {
         if !branches.iter().all(|b| admits(b, defs, kind, depth + 1)) {
             return false;
         }
@@ -238,21 +370,21 @@ fn admits(s: &Value, defs: &Map<String, Value>, kind: Kind, depth: usize) -> boo
         Kind::Array => "array",
         Kind::Object => "object",
     };
-    match m.get("type") {
-        Some(Value::String(t)) => t == name,
-        Some(Value::Array(ts)) => ts.iter().any(|t| t == name),
+    match get(m, "type") {
+        Some(Json::String(t)) => t == name,
+        Some(Json::Array(ts)) => ts.iter().any(|t| t.as_str() == Some(name)),
         _ => true,
     }
 }
 
 /// Whether an object branch's `const` properties agree with `obj` (how a tagged variant is
 /// told from the others).
-fn consts_match(branch: &Value, obj: &Map<String, Value>) -> bool {
-    let Some(props) = branch.get("properties").and_then(Value::as_object) else {
+fn consts_match(branch: &Json, obj: &[(Cow<str>, Json)]) -> bool {
+    let Some(props) = branch.get("properties").and_then(Json::as_object) else {
         return true;
     };
     props.iter().all(|(k, p)| match p.get("const") {
-        Some(c) => obj.get(k) == Some(c),
+        Some(c) => get(obj, k) == Some(c),
         None => true,
     })
 }
@@ -260,11 +392,11 @@ fn consts_match(branch: &Value, obj: &Map<String, Value>) -> bool {
 /// The one schema that describes `v` under `s`, through references and the one matching
 /// branch of a union; None when that is ambiguous (then nothing below is checked).
 fn narrow<'s>(
-    mut s: &'s Value,
-    v: &Value,
-    defs: &'s Map<String, Value>,
+    mut s: &'s Json<'s>,
+    v: &Json,
+    defs: &'s Defs<'s>,
     kind: Kind,
-) -> Option<&'s Value> {
+) -> Option<&'s Json<'s>> {
     for depth in 0..MAX_SCHEMA_DEPTH {
         let m = s.as_object()?;
         // A reference first: properties beside it only narrow it (`kind` pinned to one
@@ -275,20 +407,19 @@ fn narrow<'s>(
         }
         if ["properties", "items", "additionalProperties"]
             .iter()
-            .any(|k| m.contains_key(*k))
+            .any(|k| get(m, k).is_some())
         {
             return Some(s);
         }
-        let branches = m
-            .get("anyOf")
-            .or_else(|| m.get("oneOf"))
-            .and_then(Value::as_array)?;
-        let mut fit: Vec<&Value> = branches
+        let branches = get(m, "anyOf")
+            .or_else(|| get(m, "oneOf"))
+            .and_then(Json::as_array)?;
+        let mut fit: Vec<&Json> = branches
             .iter()
             .filter(|b| admits(b, defs, kind, depth))
             .collect();
         if fit.len() > 1 {
-            if let Value::Object(obj) = v {
+            if let Json::Object(obj) = v {
                 fit.retain(|b| {
                     let b = resolve(b, defs).unwrap_or(b);
                     consts_match(b, obj)
@@ -303,12 +434,12 @@ fn narrow<'s>(
     None
 }
 
-fn check(v: &Value, s: &Value, defs: &Map<String, Value>, at: Path, out: &mut Vec<Violation>) {
+fn check<'s>(v: &Json, s: &'s Json<'s>, defs: &'s Defs<'s>, at: Path, out: &mut Vec<Violation>) {
     if out.len() >= MAX_REPORTED {
         return;
     }
     match v {
-        Value::Array(items) => {
+        Json::Array(items) => {
             if !admits(s, defs, Kind::Array, 0) {
                 if admits(s, defs, Kind::Object, 0) {
                     out.push(Violation::new(
@@ -325,14 +456,16 @@ fn check(v: &Value, s: &Value, defs: &Map<String, Value>, at: Path, out: &mut Ve
                 check(x, item, defs, Path::Index(&at, i), out);
             }
         }
-        Value::Object(map) => {
+        Json::Object(map) => {
             let Some(n) = narrow(s, v, defs, Kind::Object) else {
                 return;
             };
-            let props = n.get("properties").and_then(Value::as_object);
-            let extra = n.get("additionalProperties").filter(|a| a.is_object());
+            let props = n.get("properties").and_then(Json::as_object);
+            let extra = n
+                .get("additionalProperties")
+                .filter(|a| a.as_object().is_some());
             for (k, x) in map {
-                if let Some(p) = props.and_then(|p| p.get(k)).or(extra) {
+                if let Some(p) = props.and_then(|p| get(p, k)).or(extra) {
                     check(x, p, defs, Path::Key(&at, k), out);
                 }
             }
@@ -371,7 +504,7 @@ mod tests {
         let embedded: Value = serde_json::from_str(REQUEST_SCHEMA).expect("the copy is JSON");
         assert_eq!(embedded, generated::<RunRequest>());
         assert_eq!(
-            *schema_of::<RunRequest>(),
+            schema_of::<RunRequest>().to_value(),
             lean(REQUEST_SCHEMA).expect("lean")
         );
     }
@@ -415,7 +548,15 @@ mod tests {
             serde_json::json!({"properties":{"description":{"type":"string"}}})
         );
         // The check finds the same on either.
-        let defs = |s: &Value| s["$defs"].as_object().cloned().unwrap_or_default();
+        let (full_text, slim_text) = (full.to_string(), slim.to_string());
+        let tree = |text: &'static str| read(text.as_bytes(), &mut Vec::new()).expect("JSON");
+        let (full, slim) = (
+            tree(Box::leak(full_text.into_boxed_str())),
+            tree(Box::leak(slim_text.into_boxed_str())),
+        );
+        let defs = |s: &'static Json<'static>| s.get("$defs").and_then(Json::as_object).unwrap();
+        let (full, slim): (&'static Json, &'static Json) =
+            (Box::leak(Box::new(full)), Box::leak(Box::new(slim)));
         for body in [
             format!(r#"{{"model":{MODEL},"sampling":[1.0,0.5],"direct":[]}}"#),
             format!(r#"{{"model":{MODEL},"initial":{{"velocity":[1]}}}}"#),
@@ -423,13 +564,34 @@ mod tests {
             // Inside the variant that the `kind` tag's `const` picks.
             r#"{"model":{"kind":"excavator","oil":[80.0]}}"#.to_string(),
         ] {
-            let v: Value = serde_json::from_str(&body).expect("JSON");
+            let v = read(body.as_bytes(), &mut Vec::new()).expect("JSON");
             let (mut a, mut b) = (Vec::new(), Vec::new());
-            check(&v, &full, &defs(&full), Path::Root, &mut a);
-            check(&v, &slim, &defs(&slim), Path::Root, &mut b);
+            check(&v, full, defs(full), Path::Root, &mut a);
+            check(&v, slim, defs(slim), Path::Root, &mut b);
             assert!(!a.is_empty(), "{body}");
             assert_eq!(a, b, "{body}");
         }
+    }
+
+    /// Past the keys compared one by one, the set of keys finds the same duplicates, in
+    /// document order, the last value standing.
+    #[test]
+    fn duplicates_in_a_large_object_are_named_in_document_order() {
+        let mut keys: Vec<String> = (0..40).map(|i| format!(r#""k{i}":{i}"#)).collect();
+        keys.insert(5, r#""k3":"early""#.into());
+        keys.push(r#""k20":{"a":1,"a":2}"#.into());
+        keys.push(r#""k7":"late""#.into());
+        let body = format!("{{{}}}", keys.join(","));
+        let found: Vec<String> = duplicates(body.as_bytes())
+            .into_iter()
+            .map(|v| v.pointer)
+            .collect();
+        assert_eq!(found, ["/k3", "/k20/a", "/k20", "/k7"]);
+        let tree = read(body.as_bytes(), &mut Vec::new()).expect("JSON");
+        assert_eq!(tree.get("k7"), Some(&Json::String("late".into())));
+        assert_eq!(tree.get("k3"), Some(&Json::String("early".into())));
+        assert_eq!(tree.get("k0"), Some(&Json::Number(0.into())));
+        assert_eq!(tree.as_object().map(<[_]>::len), Some(40));
     }
 
     #[test]
