@@ -72,9 +72,11 @@ struct DenseRows {
     kf: Vec<f64>,
     /// M, n × n.
     m: Vec<f64>,
-    /// −M⁻¹[K F], n × 2n: row i dotted with y is q̈_i of the explicit form; `None` when the
-    /// Cholesky factorization of M breaks down (M not positive definite).
+    /// −M⁻¹[K F], n × 2n by columns: q̈ of the explicit form is Σ_j y_j · column j; `None`
+    /// when the Cholesky factorization of M breaks down (M not positive definite).
     explicit: Option<Vec<f64>>,
+    /// How `explicit` is applied ([`column_sum_for`] n).
+    column_sum: ColumnSum,
 }
 
 impl DenseRows {
@@ -94,15 +96,57 @@ impl DenseRows {
             .cholesky()
             .map(|chol| {
                 let x = chol.solve(&nalgebra::DMatrix::from_row_slice(n, 2 * n, &kf));
-                // Row-major: the transpose's column-major order.
-                x.transpose().iter().map(|v| -v).collect::<Vec<f64>>()
+                x.iter().map(|v| -v).collect::<Vec<f64>>()
             })
             .filter(|rows| rows.iter().all(|v| v.is_finite()));
         DenseRows {
             kf,
             m: md,
             explicit,
+            column_sum: column_sum_for(n),
         }
+    }
+}
+
+/// out = Σ_j y_j · column j of an n × 2n matrix stored by columns: the explicit form's q̈.
+type ColumnSum = fn(columns: &[f64], y: &[f64], out: &mut [f64]);
+
+/// [`ColumnSum`] at a fixed n: the n sums stay in registers while the columns stream by.
+/// Each sum runs in the order of a row-by-row dot product and from its start, −0.0 (f64's
+/// `Sum`): the bits of `dot`, in a third of its instructions (the default machine's
+/// direct integration applies the explicit form ~4 200 times).
+fn column_sum<const N: usize>(columns: &[f64], y: &[f64], out: &mut [f64]) {
+    let mut acc = [-0.0; N];
+    for (column, &yj) in columns.chunks_exact(N).zip(y) {
+        for (a, &c) in acc.iter_mut().zip(column) {
+            *a += c * yj;
+        }
+    }
+    out.copy_from_slice(&acc);
+}
+
+/// [`ColumnSum`] at any n.
+fn column_sum_any(columns: &[f64], y: &[f64], out: &mut [f64]) {
+    out.fill(-0.0);
+    for (column, &yj) in columns.chunks_exact(out.len()).zip(y) {
+        for (a, &c) in out.iter_mut().zip(column) {
+            *a += c * yj;
+        }
+    }
+}
+
+/// The [`ColumnSum`] for n.
+fn column_sum_for(n: usize) -> ColumnSum {
+    match n {
+        1 => column_sum::<1>,
+        2 => column_sum::<2>,
+        3 => column_sum::<3>,
+        4 => column_sum::<4>,
+        5 => column_sum::<5>,
+        6 => column_sum::<6>,
+        7 => column_sum::<7>,
+        8 => column_sum::<8>,
+        _ => column_sum_any,
     }
 }
 
@@ -171,15 +215,17 @@ impl FirstOrderForm {
     /// out = A x = [x_v, −M⁻¹(K x_q + F x_v)], the explicit form's rhs and its Jacobian's
     /// product; [`Self::apply`] for a system without it.
     pub(super) fn apply_explicit(&self, x: &[f64], out: &mut [f64]) {
-        let Some(rows) = self.dense.as_ref().and_then(|d| d.explicit.as_ref()) else {
+        let Some((columns, sum)) = self
+            .dense
+            .as_ref()
+            .and_then(|d| Some((d.explicit.as_ref()?, d.column_sum)))
+        else {
             return self.apply(x, out);
         };
         let n = self.n;
         let (oq, ov) = out.split_at_mut(n);
         oq.copy_from_slice(&x[n..]);
-        for (o, row) in ov.iter_mut().zip(rows.chunks_exact(2 * n)) {
-            *o = dot(row, x);
-        }
+        sum(columns, x, ov);
     }
 
     /// ẏ at y: [q̇, M⁻¹(−K q − F q̇)]. diffsol starts a mass-matrix problem from f(y) as if
@@ -335,6 +381,46 @@ mod tests {
                 (ma[i] - f[3 + i]).abs() <= 1e-12 * f[3 + i].abs().max(1.0),
                 "{ma} vs {f:?}"
             );
+        }
+    }
+
+    /// The explicit form summed column by column gives the bits of row-by-row dot
+    /// products (the order of each row's additions and its start, −0.0, are kept), also
+    /// where a row sums to zero: the direct solution does not change with the layout.
+    #[test]
+    fn the_explicit_form_has_the_bits_of_row_dot_products() {
+        let sys = LinearSystem {
+            sparse: None,
+            coordinates: vec!["a".into(), "b".into(), "c".into()],
+            m: DMatrix::from_row_slice(3, 3, &[200.0, 30.0, 0.0, 30.0, 50.0, 0.0, 0.0, 0.0, 1.0]),
+            f: DMatrix::from_row_slice(3, 3, &[0.3, -0.1, 0.0, 0.2, 0.2, 0.0, 0.0, 0.0, 0.0]),
+            k: DMatrix::from_row_slice(3, 3, &[4e6, -1e6, 0.0, -1e6, 2e6, 0.0, 0.0, 0.0, 0.0]),
+        };
+        let form = FirstOrderForm::new(&sys.to_sparse());
+        let columns = form
+            .dense
+            .as_ref()
+            .and_then(|d| d.explicit.clone())
+            .expect("explicit");
+        let n = 3;
+        for y in [
+            [1.0, -0.5, 0.25, 2.0, 0.0, -1.0],
+            [1e-3, 7.0, -0.0, -3.5, 1e5, 0.0],
+            // Every product of the decoupled row −0.0: the sum keeps the sign of its start.
+            [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+        ] {
+            let mut a = [0.0; 6];
+            form.apply_explicit(&y, &mut a);
+            for i in 0..n {
+                let row: Vec<f64> = (0..2 * n).map(|j| columns[j * n + i]).collect();
+                assert_eq!(
+                    a[n + i].to_bits(),
+                    dot(&row, &y).to_bits(),
+                    "row {i} of {y:?}"
+                );
+            }
+            // The third coordinate is decoupled: its rate is a signed zero, as before.
+            assert_eq!(a[n + 2], 0.0);
         }
     }
 
