@@ -359,16 +359,25 @@ mod tests {
     use crate::system::LinearSystem;
     use nalgebra::DMatrix;
 
+    /// A coupled 3-DOF system from its M, F, K by rows.
+    fn three_dofs(m: [f64; 9], f: [f64; 9], k: [f64; 9]) -> LinearSystem {
+        LinearSystem {
+            sparse: None,
+            coordinates: vec!["a".into(), "b".into(), "c".into()],
+            m: DMatrix::from_row_slice(3, 3, &m),
+            f: DMatrix::from_row_slice(3, 3, &f),
+            k: DMatrix::from_row_slice(3, 3, &k),
+        }
+    }
+
     #[test]
     fn initial_rate_solves_the_mass() {
         // M a = −K q − F v for a coupled 3 × 3 system, checked by multiplying back.
-        let sys = LinearSystem {
-            sparse: None,
-            coordinates: vec!["a".into(), "b".into(), "c".into()],
-            m: DMatrix::from_row_slice(3, 3, &[200.0, 30.0, 0.0, 30.0, 50.0, 5.0, 0.0, 5.0, 1.0]),
-            f: DMatrix::from_row_slice(3, 3, &[0.3, -0.1, 0.0, -0.1, 0.2, 0.0, 0.0, 0.0, 0.1]),
-            k: DMatrix::from_row_slice(3, 3, &[4e6, -1e6, 0.0, -1e6, 2e6, -1e5, 0.0, -1e5, 1e5]),
-        };
+        let sys = three_dofs(
+            [200.0, 30.0, 0.0, 30.0, 50.0, 5.0, 0.0, 5.0, 1.0],
+            [0.3, -0.1, 0.0, -0.1, 0.2, 0.0, 0.0, 0.0, 0.1],
+            [4e6, -1e6, 0.0, -1e6, 2e6, -1e5, 0.0, -1e5, 1e5],
+        );
         let form = FirstOrderForm::new(&sys.to_sparse());
         let y = [1.0, -0.5, 0.25, 2.0, 0.0, -1.0];
         let rate = form.initial_rate(&y);
@@ -389,13 +398,11 @@ mod tests {
     /// where a row sums to zero: the direct solution does not change with the layout.
     #[test]
     fn the_explicit_form_has_the_bits_of_row_dot_products() {
-        let sys = LinearSystem {
-            sparse: None,
-            coordinates: vec!["a".into(), "b".into(), "c".into()],
-            m: DMatrix::from_row_slice(3, 3, &[200.0, 30.0, 0.0, 30.0, 50.0, 0.0, 0.0, 0.0, 1.0]),
-            f: DMatrix::from_row_slice(3, 3, &[0.3, -0.1, 0.0, 0.2, 0.2, 0.0, 0.0, 0.0, 0.0]),
-            k: DMatrix::from_row_slice(3, 3, &[4e6, -1e6, 0.0, -1e6, 2e6, 0.0, 0.0, 0.0, 0.0]),
-        };
+        let sys = three_dofs(
+            [200.0, 30.0, 0.0, 30.0, 50.0, 0.0, 0.0, 0.0, 1.0],
+            [0.3, -0.1, 0.0, 0.2, 0.2, 0.0, 0.0, 0.0, 0.0],
+            [4e6, -1e6, 0.0, -1e6, 2e6, 0.0, 0.0, 0.0, 0.0],
+        );
         let form = FirstOrderForm::new(&sys.to_sparse());
         let columns = form
             .dense
@@ -428,13 +435,11 @@ mod tests {
     /// back. Without a positive definite M there is no explicit form.
     #[test]
     fn the_explicit_form_applies_the_inverse_mass() {
-        let mut sys = LinearSystem {
-            sparse: None,
-            coordinates: vec!["a".into(), "b".into(), "c".into()],
-            m: DMatrix::from_row_slice(3, 3, &[200.0, 30.0, 0.0, 30.0, 50.0, 5.0, 0.0, 5.0, 1.0]),
-            f: DMatrix::from_row_slice(3, 3, &[0.3, -0.1, 0.0, 0.2, 0.2, 0.0, 0.0, 0.4, 0.1]),
-            k: DMatrix::from_row_slice(3, 3, &[4e6, -1e6, 0.0, -1e6, 2e6, -1e5, 0.0, -1e5, 1e5]),
-        };
+        let mut sys = three_dofs(
+            [200.0, 30.0, 0.0, 30.0, 50.0, 5.0, 0.0, 5.0, 1.0],
+            [0.3, -0.1, 0.0, 0.2, 0.2, 0.0, 0.0, 0.4, 0.1],
+            [4e6, -1e6, 0.0, -1e6, 2e6, -1e5, 0.0, -1e5, 1e5],
+        );
         let form = FirstOrderForm::new(&sys.to_sparse());
         assert!(form.has_explicit());
         let y = [1.0, -0.5, 0.25, 2.0, 0.0, -1.0];
