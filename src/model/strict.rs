@@ -85,13 +85,15 @@ fn schema_of<T: JsonSchema + 'static>() -> &'static Json<'static> {
     let cache = CACHE.get_or_init(Default::default);
     let mut map = cache.lock().unwrap_or_else(|p| p.into_inner());
     map.entry(TypeId::of::<T>()).or_insert_with(|| {
-        let text: &'static str = if TypeId::of::<T>() == TypeId::of::<super::RunRequest>() {
-            REQUEST_SCHEMA_LEAN
-        } else {
-            // Once per type for the life of the process, as the cache itself.
-            Box::leak(generated::<T>().to_string().into_boxed_str())
-        };
-        let schema = read(text.as_bytes(), &mut Vec::new()).unwrap_or(Json::Bool(true));
+        let tree = |text: &'static str| read(text.as_bytes(), &mut Vec::new()).ok();
+        let schema = (TypeId::of::<T>() == TypeId::of::<super::RunRequest>())
+            .then(|| tree(REQUEST_SCHEMA_LEAN))
+            .flatten()
+            .or_else(|| {
+                // Once per type for the life of the process, as the cache itself.
+                tree(Box::leak(generated::<T>().to_string().into_boxed_str()))
+            })
+            .unwrap_or(Json::Bool(true));
         Box::leak(Box::new(schema))
     })
 }
