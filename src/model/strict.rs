@@ -16,7 +16,7 @@ use serde::de::{DeserializeSeed, MapAccess, SeqAccess, Visitor};
 use serde_json::{Number, Value};
 use std::any::TypeId;
 use std::borrow::Cow;
-use std::collections::{BTreeSet, HashMap};
+use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::sync::{Mutex, OnceLock};
 
@@ -28,7 +28,7 @@ const MAX_REPORTED: usize = 100;
 const MAX_SCHEMA_DEPTH: usize = 64;
 
 /// Keys of an object compared one by one for a duplicate up to this many; a larger object
-/// keeps a set of them.
+/// keeps an index of them.
 const LINEAR_DUPLICATE_SCAN: usize = 16;
 
 /// Violations of `bytes` as a `T`: duplicate keys and arrays in place of objects. `bytes`
@@ -286,27 +286,19 @@ impl<'de> Visitor<'de> for Reader<'_> {
 
     fn visit_map<A: MapAccess<'de>>(self, mut access: A) -> Result<Self::Value, A::Error> {
         let mut entries: Vec<(Cow<'de, str>, Json<'de>)> = Vec::new();
-        // The keys so far, once there are too many to compare one by one.
-        let mut seen: Option<BTreeSet<Cow<'de, str>>> = None;
+        // Where each key so far sits in `entries`, once there are too many to scan.
+        let mut index: Option<BTreeMap<Cow<'de, str>, usize>> = None;
         while let Some(key) = access.next_key_seed(Key)? {
             let path = Path::Key(&self.path, &key);
             let value = access.next_value_seed(Reader {
                 path,
                 out: &mut *self.out,
             })?;
-            let duplicate = match &mut seen {
-                Some(set) => !set.insert(key.clone()),
-                None => {
-                    let duplicate = entries.iter().any(|(k, _)| *k == key);
-                    if entries.len() >= LINEAR_DUPLICATE_SCAN {
-                        let mut set: BTreeSet<_> = entries.iter().map(|(k, _)| k.clone()).collect();
-                        set.insert(key.clone());
-                        seen = Some(set);
-                    }
-                    duplicate
-                }
+            let earlier = match &index {
+                Some(map) => map.get(&key).copied(),
+                None => entries.iter().position(|(k, _)| *k == key),
             };
-            if duplicate {
+            if let Some(i) = earlier {
                 if self.out.len() < MAX_REPORTED {
                     self.out.push(Violation::new(
                         path.to_string(),
@@ -314,10 +306,21 @@ impl<'de> Visitor<'de> for Reader<'_> {
                     ));
                 }
                 // As serde_json's map: the last value stands.
-                if let Some(slot) = entries.iter_mut().find(|(k, _)| *k == key) {
-                    slot.1 = value;
-                }
+                entries[i].1 = value;
                 continue;
+            }
+            match &mut index {
+                Some(map) => {
+                    map.insert(key.clone(), entries.len());
+                }
+                None if entries.len() >= LINEAR_DUPLICATE_SCAN => {
+                    let mut map: BTreeMap<_, _> = (entries.iter().enumerate())
+                        .map(|(i, (k, _))| (k.clone(), i))
+                        .collect();
+                    map.insert(key.clone(), entries.len());
+                    index = Some(map);
+                }
+                None => {}
             }
             entries.push((key, value));
         }
