@@ -98,7 +98,7 @@ impl DenseRows {
                 let x = chol.solve(&nalgebra::DMatrix::from_row_slice(n, 2 * n, &kf));
                 x.iter().map(|v| -v).collect::<Vec<f64>>()
             })
-            .filter(|rows| rows.iter().all(|v| v.is_finite()));
+            .filter(|columns| columns.iter().all(|v| v.is_finite()));
         DenseRows {
             kf,
             m: md,
@@ -116,16 +116,13 @@ type ColumnSum = fn(columns: &[f64], y: &[f64], out: &mut [f64]);
 /// `Sum`): the bits of `dot`, in a third of its instructions (the default machine's
 /// direct integration applies the explicit form ~4 200 times).
 fn column_sum<const N: usize>(columns: &[f64], y: &[f64], out: &mut [f64]) {
-    let mut acc = [-0.0; N];
-    for (column, &yj) in columns.chunks_exact(N).zip(y) {
-        for (a, &c) in acc.iter_mut().zip(column) {
-            *a += c * yj;
-        }
-    }
+    let mut acc = [0.0; N];
+    column_sum_any(columns, y, &mut acc);
     out.copy_from_slice(&acc);
 }
 
-/// [`ColumnSum`] at any n.
+/// [`ColumnSum`] at any n (inlined into [`column_sum`], where n is a constant).
+#[inline(always)]
 fn column_sum_any(columns: &[f64], y: &[f64], out: &mut [f64]) {
     out.fill(-0.0);
     for (column, &yj) in columns.chunks_exact(out.len()).zip(y) {
