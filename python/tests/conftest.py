@@ -125,6 +125,16 @@ def make_chain():
     return chain
 
 
+@pytest.fixture
+def long_chain():
+    """A run that lasts seconds on any machine, for the tests that act while it computes
+    (each cancels it): 60 DOF over 3 000 s at rtol 1e-11, 20 001 samples. Its first
+    samples stream within 0.04 s, and the whole run takes 6.8 s on the development
+    machine. The 100 s run at rtol 1e-10 these tests used before takes only 0.26-0.45 s
+    there, and a faster machine finished it inside a test's 0.3 s window."""
+    return chain(60, 3000.0, rtol=1e-11, interval=0.15)
+
+
 def wait_for(predicate, timeout):
     end = time.monotonic() + timeout
     while time.monotonic() < end:

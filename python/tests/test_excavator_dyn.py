@@ -151,8 +151,8 @@ def test_coordinate_names_and_pandas():
     np.testing.assert_array_equal(df["far_track_n"].to_numpy().ravel(), r.far_track_n)
 
 
-def test_events_stream_while_computing(make_chain):
-    r = ed.run(make_chain(60, 30.0))
+def test_events_stream_while_computing(long_chain):
+    r = ed.run(long_chain)
     first = None
     for ev in r.events:
         if ev["event"] == "sample":
@@ -196,9 +196,8 @@ def test_422_raises_the_problem_with_its_pointer():
 
 # -- cancellation ---------------------------------------------------------------------------
 
-def test_ctrl_c_cancels_a_run_within_half_a_second(make_chain):
-    # A run of a few seconds at least (60 DOF, 100 s at rtol 1e-10).
-    r = ed.run(make_chain(60, 100.0, rtol=1e-10))
+def test_ctrl_c_cancels_a_run_within_half_a_second(long_chain):
+    r = ed.run(long_chain)
     assert wait_for(lambda: len(r._source) > 10, 30.0)
     sent = {}
 
@@ -218,8 +217,8 @@ def test_ctrl_c_cancels_a_run_within_half_a_second(make_chain):
     assert 0 < samples < 20001
 
 
-def test_ctrl_c_while_iterating_events_cancels(make_chain):
-    r = ed.run(make_chain(60, 100.0, rtol=1e-10))
+def test_ctrl_c_while_iterating_events_cancels(long_chain):
+    r = ed.run(long_chain)
     seen = 0
     with pytest.raises(KeyboardInterrupt):
         for e in r.events:
@@ -235,12 +234,12 @@ def test_ctrl_c_while_iterating_events_cancels(make_chain):
 
 # -- threads --------------------------------------------------------------------------------
 
-def test_two_runs_compute_at_the_same_time(make_chain):
+def test_two_runs_compute_at_the_same_time(long_chain):
     """Two runs of one process progress together: each has streamed samples while the other
     is still running (a lock around the pipeline, or a run that held the GIL, would keep the
     second at none until the first ended). No wall time is compared: on a machine that
     packs threads onto one CPU, a speed-up says nothing about the code."""
-    runs = [ed.run(make_chain(60, 100.0, rtol=1e-10)) for _ in range(2)]
+    runs = [ed.run(long_chain) for _ in range(2)]
     try:
         assert wait_for(lambda: all(len(r._source) > 10 for r in runs), 30.0)
         assert not any(r.done for r in runs)
@@ -304,9 +303,9 @@ def test_client_422_raises_the_same_exception(server):
     assert info.value.status == 404
 
 
-def test_client_streams_and_cancels(server, make_chain):
+def test_client_streams_and_cancels(server, long_chain):
     c = ed.Client(server)
-    r = c.run(make_chain(60, 100.0, rtol=1e-10))
+    r = c.run(long_chain)
     first = next(e for e in r.events if e["event"] == "sample")
     assert first["t"] == 0.0 and not r.done
     r.cancel()
@@ -315,10 +314,10 @@ def test_client_streams_and_cancels(server, make_chain):
     assert c.run(ed.example(80)).summary["samples"] == 2001
 
 
-def test_the_gil_is_free_while_a_thread_waits_for_its_run(make_chain):
+def test_the_gil_is_free_while_a_thread_waits_for_its_run(long_chain):
     """While one thread waits for a long run (and the run computes), another runs Python
     code: a wait that held the GIL would leave it no bytecode at all."""
-    r = ed.run(make_chain(60, 100.0, rtol=1e-10))
+    r = ed.run(long_chain)
     waiting = threading.Thread(target=r.wait)
     waiting.start()
     assert wait_for(lambda: len(r._source) > 10, 30.0)
@@ -332,8 +331,8 @@ def test_the_gil_is_free_while_a_thread_waits_for_its_run(make_chain):
     assert ticks > 1000, ticks
 
 
-def test_client_at_capacity_retries_then_raises_503(one_slot_server, make_chain):
-    busy = ed.Client(one_slot_server).run(make_chain(60, 100.0, rtol=1e-10))
+def test_client_at_capacity_retries_then_raises_503(one_slot_server, long_chain):
+    busy = ed.Client(one_slot_server).run(long_chain)
     assert next(e for e in busy.events if e["event"] == "sample")
     with pytest.raises(ed.ProblemError) as info:
         ed.Client(one_slot_server, retries=0).run(ed.example(80))
@@ -348,11 +347,11 @@ def test_client_at_capacity_retries_then_raises_503(one_slot_server, make_chain)
     assert r.summary["samples"] == 2001
 
 
-def test_dropping_a_result_cancels_its_run(make_chain):
+def test_dropping_a_result_cancels_its_run(long_chain):
     """Nobody can read the events any more: the computation stops (this process's CPU
     time stands still afterwards, while it grew during the run)."""
     import gc
-    r = ed.run(make_chain(60, 100.0, rtol=1e-10))
+    r = ed.run(long_chain)
     assert wait_for(lambda: len(r._source) > 10, 30.0)
     c0 = time.process_time()
     time.sleep(0.3)
