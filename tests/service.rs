@@ -1114,7 +1114,10 @@ async fn a_million_samples_stream_in_bounded_memory() {
 
 #[tokio::test]
 async fn sigterm_stops_the_binary_gracefully() {
-    let mut server = serve_binary(&["--drain-timeout-s", "0.2"]);
+    // The stream must outlast grace + timeout (0.7 s): this reader takes ≥ 1 ms a chunk over
+    // the ~88 MB of 10⁶ samples in ≥ 2 700 chunks (7.4 s measured). With the default grace
+    // of 5 s the margin was only that of the timer's rounding.
+    let mut server = serve_binary(&["--drain-grace-s", "0.5", "--drain-timeout-s", "0.2"]);
     let client = Client::new();
     let base = format!("http://{}", server.addr);
     assert_eq!(
