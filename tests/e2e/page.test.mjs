@@ -111,6 +111,19 @@ async function apiEvents(path, request) {
     .map((l) => JSON.parse(l));
 }
 
+/** Read until `ok` holds of what `read` gives (every 20 ms, for up to 5 s), and return the last
+ * reading either way: the caller's assertion then says what is wrong. A fixed wait after a
+ * pointer event would race the page's next frame on a slow machine. */
+async function settled(read, ok, timeout = 5_000) {
+  const end = Date.now() + timeout;
+  let value = await read();
+  while (!ok(value) && Date.now() < end) {
+    await page.waitForTimeout(20);
+    value = await read();
+  }
+  return value;
+}
+
 const shot = (name) => page.screenshot({ path: join(output, name), fullPage: true });
 
 /** Fill a form field and let the page's validation settle. */
@@ -289,10 +302,9 @@ test("drag zooms every plot, the cursor is shared, double-click resets", { timeo
   await page.mouse.move(box.x + box.width * 0.3, box.y + box.height / 2, { steps: 4 });
   await page.mouse.move(box.x + box.width * 0.4, box.y + box.height / 2, { steps: 4 });
   await page.mouse.up();
-  await page.waitForTimeout(100);
-  let h = await hook();
-  const [a, b] = h.plots.p3.x;
   const tEnd = facts.request.sampling.t_end_s;
+  let h = await settled(hook, (v) => v.plots.p3.x[0] > 0 && ["p1", "p2", "p4", "far"].every((n) => Math.abs(v.plots[n].x[0] - v.plots.p3.x[0]) < 1e-9));
+  const [a, b] = h.plots.p3.x;
   assert.ok(a > 0.15 * tEnd && b < 0.45 * tEnd && b > a, `zoomed to [${a}, ${b}] of [0, ${tEnd}]`);
   for (const name of ["p1", "p2", "p4", "far"]) {
     assert.ok(Math.abs(h.plots[name].x[0] - a) < 1e-9 && Math.abs(h.plots[name].x[1] - b) < 1e-9, `${name} follows: ${h.plots[name].x}`);
@@ -300,15 +312,16 @@ test("drag zooms every plot, the cursor is shared, double-click resets", { timeo
   // One cursor: hovering the first plot shows a time in the third plot's legend.
   const first = await page.locator("#plot-1 .u-over").boundingBox();
   await page.mouse.move(first.x + first.width * 0.5, first.y + first.height / 2);
-  await page.waitForTimeout(100);
-  const t1 = await page.textContent("#plot-1 .u-legend .u-series:first-child .u-value");
-  const t3 = await page.textContent("#plot-3 .u-legend .u-series:first-child .u-value");
+  const legendTime = (n) => page.textContent(`#plot-${n} .u-legend .u-series:first-child .u-value`);
+  const [t1, t3] = await settled(
+    async () => [await legendTime(1), await legendTime(3)],
+    ([x, y]) => Number.isFinite(Number.parseFloat(x)) && x === y,
+  );
   assert.ok(Number.isFinite(Number.parseFloat(t1)), `cursor time on plot 1: ${t1}`);
   assert.equal(t3, t1, "the third plot's cursor follows the first");
   await shot("zoomed.png");
   await page.dblclick("#plot-1 .u-over");
-  await page.waitForTimeout(100);
-  h = await hook();
+  h = await settled(hook, (v) => ["p1", "p2", "p3", "p4", "far"].every((n) => v.plots[n].x[0] === 0 && v.plots[n].x[1] === tEnd));
   for (const name of ["p1", "p2", "p3", "p4", "far"]) assert.deepEqual(h.plots[name].x, [0, tEnd], `${name} reset`);
 });
 
@@ -349,7 +362,7 @@ test("the machine is drawn from the model's geometry and moves with the samples"
   await shot("machine.png");
   // Play advances the time.
   await page.click("#machine-play");
-  await page.waitForTimeout(600);
+  await settled(async () => (await hook()).machine.index, (i) => i > 20);
   await page.click("#machine-play");
   m = (await hook()).machine;
   assert.ok(m.index > 20, `played from sample 20 to ${m.index}`);
@@ -360,7 +373,7 @@ test("the machine is drawn from the model's geometry and moves with the samples"
   await page.selectOption("#machine-source", mode);
   const before = (await hook()).machine.renders;
   await page.click("#machine-play");
-  await page.waitForTimeout(500);
+  await settled(async () => (await hook()).machine.renders, (r) => r > before + 5);
   await page.click("#machine-play");
   m = (await hook()).machine;
   assert.equal(m.source, "mode");
@@ -376,8 +389,7 @@ test("every coordinate and both reactions can be plotted, with units", { timeout
   assert.deepEqual(options, ["theta0", "theta1", "theta2", "theta3", "theta4", "theta5"]);
   await page.selectOption("#plot-4-what", "theta5");
   await page.selectOption("#plot-far-what", "both");
-  await page.waitForTimeout(100);
-  const h = await hook();
+  const h = await settled(hook, (v) => /θ5/.test(v.plots.p4.title) && v.plots.far.strokes.some((x) => x.name === "near track linear"));
   assert.match(h.plots.p4.title, /θ5/);
   assert.match(await page.textContent("#cap-4"), /θ5.*\[°\]/);
   assert.equal(h.plots.p4.points, facts.samples);
@@ -765,13 +777,17 @@ test("a phone: results come into view, values on screen, tables reachable by key
   await page.setViewportSize({ width: 390, height: 844 });
   await page.click("#run");
   await waitForRun("the run on a phone");
-  await page.waitForTimeout(300); // ResizeObserver → the next frame
-  const { scroll, inner, canvas, heading } = await page.evaluate(() => ({
-    scroll: document.documentElement.scrollWidth,
-    inner: window.innerWidth,
-    canvas: document.querySelector("#plot-3 canvas").getBoundingClientRect().width,
-    heading: document.querySelector("#results-heading").getBoundingClientRect().top,
-  }));
+  // The plots follow the viewport a frame later (ResizeObserver), the results scroll into view.
+  const { scroll, inner, canvas, heading } = await settled(
+    () =>
+      page.evaluate(() => ({
+        scroll: document.documentElement.scrollWidth,
+        inner: window.innerWidth,
+        canvas: document.querySelector("#plot-3 canvas").getBoundingClientRect().width,
+        heading: document.querySelector("#results-heading").getBoundingClientRect().top,
+      })),
+    (v) => v.scroll <= v.inner + 1 && v.canvas <= v.inner && v.heading >= -1 && v.heading < 844,
+  );
   assert.ok(scroll <= inner + 1, `no horizontal scroll: ${scroll} > ${inner}`);
   assert.ok(canvas <= inner && canvas > 200, `plot width ${canvas} at a ${inner} px viewport`);
   assert.ok(heading >= -1 && heading < 844, `the results are in view after Run (heading at ${heading})`);
