@@ -554,14 +554,13 @@ mod tests {
         );
         // The check finds the same on either.
         let (full_text, slim_text) = (full.to_string(), slim.to_string());
-        let tree = |text: &'static str| read(text.as_bytes(), &mut Vec::new()).expect("JSON");
-        let (full, slim) = (
-            tree(Box::leak(full_text.into_boxed_str())),
-            tree(Box::leak(slim_text.into_boxed_str())),
-        );
-        let defs = |s: &'static Json<'static>| s.get("$defs").and_then(Json::as_object).unwrap();
-        let (full, slim): (&'static Json, &'static Json) =
-            (Box::leak(Box::new(full)), Box::leak(Box::new(slim)));
+        fn tree(text: &str) -> Json<'_> {
+            read(text.as_bytes(), &mut Vec::new()).expect("JSON")
+        }
+        fn defs<'s>(s: &'s Json<'s>) -> &'s Defs<'s> {
+            s.get("$defs").and_then(Json::as_object).unwrap()
+        }
+        let (full, slim) = (&tree(&full_text), &tree(&slim_text));
         for body in [
             format!(r#"{{"model":{MODEL},"sampling":[1.0,0.5],"direct":[]}}"#),
             format!(r#"{{"model":{MODEL},"initial":{{"velocity":[1]}}}}"#),
