@@ -175,6 +175,13 @@ def run_ours(binary, p, rtol, atol, method, repeat, beside=None):
     return best, rss, exact, direct, summary
 
 
+def spawn_idle(binary):
+    """The wall time of `binary --version`, spawned as `run_ours` spawns a run."""
+    t0 = time.perf_counter()
+    subprocess.run([binary, "--version"], capture_output=True, check=True)
+    return time.perf_counter() - t0
+
+
 def state_matrix(p):
     """A = [[0, I], [-M^-1 K, -M^-1 F]]: dense up to SPARSE_ABOVE DOF, scipy.sparse CSC
     above (built from the non-zeros; M must then be diagonal, as the chains' is, so that
@@ -342,10 +349,16 @@ def main():
         big = n > DENSE_MAX
         goals = p["request"] is not None
         # For the goals, NumPy's expm propagation is timed in alternation with our runs.
-        A, expm_runs = (state_matrix(p), []) if goals else (None, None)
-        beside = (lambda: expm_runs.append(expm_once(A, p, times))) if goals else None
+        # So is the same binary doing nothing (`--version`): the spawn, start-up and exit that
+        # every whole-process figure includes, which the in-process expm never pays.
+        A, expm_runs, idle_runs = (state_matrix(p), [], []) if goals else (None, None, None)
+
+        def beside():
+            expm_runs.append(expm_once(A, p, times))
+            idle_runs.append(spawn_idle(args.bin))
         t_ours, rss, exact, direct, summary = run_ours(args.bin, p, args.rtol, args.atol,
-                                                       "bdf", args.repeat, beside)
+                                                       "bdf", args.repeat,
+                                                       beside if goals else None)
         if goals:
             t_expm, ref = min(t for t, _ in expm_runs), expm_runs[-1][1]
         else:
@@ -385,6 +398,9 @@ def main():
                 print(f"{'':<24} (BLAS threads not pinned: OpenBLAS's spinning threads can "
                       f"inflate expm several-fold on a loaded machine; for the goals run with "
                       f"OPENBLAS_NUM_THREADS=1, as excavator-dyn is single-threaded here)")
+            print(f"{'':<24} of our {t_ours * 1e3:.2f} ms, the process alone (the same binary's "
+                  f"`--version`, spawned the same way, best of {len(idle_runs)}): "
+                  f"{min(idle_runs) * 1e3:.2f} ms")
             print(f"{'':<24} goals, whole process: {radau:.0f}x SciPy Radau (goal >= 100x: "
                   f"{'met' if radau >= 100 else 'NOT met'}), {vs_expm:.2f}x NumPy expm "
                   f"propagation (goal <= 2x: {'met' if vs_expm <= 2 else 'NOT met'}); "
