@@ -155,9 +155,7 @@ def run_ours(binary, p, rtol, atol, method, repeat, beside=None):
         path = f.name
     best, rss, lines = None, None, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        proc = subprocess.run([binary, "run", path], capture_output=True, check=True)
-        dt = time.perf_counter() - t0
+        dt, proc = timed_spawn([binary, "run", path])
         best = dt if best is None else min(best, dt)
         lines = proc.stdout
         if beside is not None:
@@ -175,11 +173,12 @@ def run_ours(binary, p, rtol, atol, method, repeat, beside=None):
     return best, rss, exact, direct, summary
 
 
-def spawn_idle(binary):
-    """The wall time of `binary --version`, spawned as `run_ours` spawns a run."""
+def timed_spawn(argv):
+    """Spawn `argv` with its output piped and read to the end: the wall time, and the
+    completed process. Our runs and the same binary doing nothing are both timed here."""
     t0 = time.perf_counter()
-    subprocess.run([binary, "--version"], capture_output=True, check=True)
-    return time.perf_counter() - t0
+    proc = subprocess.run(argv, capture_output=True, check=True)
+    return time.perf_counter() - t0, proc
 
 
 def state_matrix(p):
@@ -355,7 +354,7 @@ def main():
 
         def beside():
             expm_runs.append(expm_once(A, p, times))
-            idle_runs.append(spawn_idle(args.bin))
+            idle_runs.append(timed_spawn([args.bin, "--version"])[0])
         t_ours, rss, exact, direct, summary = run_ours(args.bin, p, args.rtol, args.atol,
                                                        "bdf", args.repeat,
                                                        beside if goals else None)
