@@ -152,9 +152,13 @@ pub fn estimate(request: &RunRequest, limits: &Limits) -> Estimate {
             )
         }
     };
-    if direct_none {
+    // The direct samples that cross from the integration's thread to the run's.
+    let memory = if direct_none {
         per_sample *= 0.5;
-    }
+        memory
+    } else {
+        memory + crate::pipeline::direct_feed_bytes(n, samples) as f64
+    };
     if request.nonlinear.is_some() {
         per_sample += NONLINEAR_SAMPLE_SECONDS;
     }

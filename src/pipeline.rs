@@ -25,6 +25,7 @@ use std::time::{Duration, Instant};
 
 mod direct_feed;
 mod placement;
+pub use direct_feed::in_flight_bytes as direct_feed_bytes;
 pub use placement::spread_direct_thread;
 
 /// Eigenvector condition number above which the exact solution uses the matrix exponential.

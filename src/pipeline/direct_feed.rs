@@ -4,8 +4,8 @@
 //! compute: only on the system, y0 and the settings. So it integrates on a scoped thread
 //! while the run's own thread analyses, samples the exact and classical solutions,
 //! accumulates the indicators and writes the output; its samples (their displacements)
-//! cross over in chunks of at most one sample batch through a bounded channel, so memory
-//! stays constant. The run's thread takes them in order, exactly as it took them from the
+//! cross over in chunks of at most one sample batch through a bounded channel
+//! ([`channel_chunks`]), so memory stays constant. The run's thread takes them in order, exactly as it took them from the
 //! integrator's callback before: same samples, same order, same events.
 //!
 //! Stopping: when the run's thread stops taking samples (the client went away, the wall
@@ -25,8 +25,29 @@ use std::sync::mpsc::{self, Receiver, SyncSender};
 use std::thread::{Scope, ScopedJoinHandle};
 use std::time::{Duration, Instant};
 
-/// Chunks in flight between the two threads beyond the one each holds.
-const CHANNEL_CHUNKS: usize = 2;
+/// Bytes of samples the channel holds at most: enough that the integration does not wait
+/// while the run's thread is still in the analysis (a 2000-DOF chain's 50 lowest modes
+/// take as long as the first half of its integration), and a bound on the run's memory.
+const CHANNEL_BYTES: usize = 16 << 20;
+
+/// Chunks in flight between the two threads beyond the one each holds: as many as
+/// [`CHANNEL_BYTES`] takes, at least 2 and at most 64 (the channel's slots are allocated
+/// up front).
+fn channel_chunks(n: usize) -> usize {
+    (CHANNEL_BYTES / chunk_bytes(n)).clamp(2, 64)
+}
+
+/// Bytes of one full chunk of a system of `n` DOFs: its times and displacements.
+fn chunk_bytes(n: usize) -> usize {
+    8 * (n + 1) * SampleBatch::capacity_for(n)
+}
+
+/// Bytes of direct samples a run of `n` DOFs and `samples` samples holds at most between
+/// the two threads: the chunks in the channel and the one on each side.
+pub fn in_flight_bytes(n: usize, samples: usize) -> usize {
+    let chunks = (channel_chunks(n) + 2).min(samples.div_ceil(SampleBatch::capacity_for(n)));
+    chunks * chunk_bytes(n)
+}
 
 /// Consecutive direct samples: their index, times and displacements (n per sample).
 struct Chunk {
@@ -63,7 +84,7 @@ pub(super) fn start<'scope, 'env>(
 ) -> Option<Feed<'scope>> {
     let n = sys.dofs();
     let capacity = SampleBatch::capacity_for(n);
-    let (tx, rx) = mpsc::sync_channel(CHANNEL_CHUNKS);
+    let (tx, rx) = mpsc::sync_channel(channel_chunks(n));
     let (handle, placed) = placement::spawn_beside(placement::spread(), || {
         std::thread::Builder::new()
             .name("direct".into())
@@ -167,6 +188,83 @@ impl Feed<'_> {
         match joined {
             Ok(f) => (f.result, f.busy_s),
             Err(panic) => resume_unwind(panic),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+    use std::time::Duration;
+
+    /// Two masses on springs with dampers: 2001 samples, 32 chunks of 64.
+    fn system() -> LinearSystem {
+        LinearSystem {
+            sparse: None,
+            coordinates: vec!["a".into(), "b".into()],
+            m: DMatrix::from_row_slice(2, 2, &[10.0, 0.0, 0.0, 2.0]),
+            f: DMatrix::from_row_slice(2, 2, &[30.0, -5.0, -5.0, 5.0]),
+            k: DMatrix::from_row_slice(2, 2, &[3e4, -1e4, -1e4, 1e4]),
+        }
+    }
+
+    /// A run whose samples fit in [`CHANNEL_BYTES`] is integrated to its end while the
+    /// run's thread takes none (as while it computes the modes): the integration never
+    /// waits for the analysis. The samples then arrive all, in order.
+    #[test]
+    fn the_integration_does_not_wait_for_a_busy_run_thread() {
+        let sys = system();
+        let y0 = [0.01, -0.02, 0.0, 0.0];
+        let settings = DirectSettings::default();
+        let sampling = Sampling {
+            t_end_s: 10.0,
+            interval_s: 0.005,
+        };
+        let count = sampling.count();
+        assert!(count.div_ceil(SampleBatch::capacity_for(2)) > 30);
+        assert!(in_flight_bytes(2, count) < CHANNEL_BYTES);
+        std::thread::scope(|scope| {
+            let feed = start(scope, &sys, &y0, &settings, &sampling, 1_000_000).unwrap();
+            let waited = Instant::now();
+            while !feed.handle.is_finished() {
+                assert!(
+                    waited.elapsed() < Duration::from_secs(10),
+                    "the integration is still waiting for the run's thread"
+                );
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            let mut seen = Vec::new();
+            let (result, busy_s) = feed.drain(&mut |s| {
+                if let Some((k, t, q)) = s {
+                    assert_eq!(q.map(<[f64]>::len), Some(2));
+                    seen.push((k, t));
+                }
+                ControlFlow::Continue(())
+            });
+            assert!(result.is_ok() && busy_s > 0.0);
+            assert_eq!(seen.len(), count);
+            assert!(seen
+                .iter()
+                .enumerate()
+                .all(|(i, &(k, t))| k == i && t == sampling.time(i)));
+        });
+    }
+
+    /// The bound holds for every size: at most [`CHANNEL_BYTES`] in the channel, plus the
+    /// chunk on either side.
+    #[test]
+    fn samples_in_flight_stay_within_their_bound() {
+        for n in [1, 6, 64, 2000, 20_000, 200_000] {
+            for samples in [1, 100, 2001, 1_000_000] {
+                let bytes = in_flight_bytes(n, samples);
+                let chunk = chunk_bytes(n);
+                assert!(
+                    bytes <= CHANNEL_BYTES.max(2 * chunk) + 2 * chunk,
+                    "{n} DOFs, {samples}"
+                );
+                assert!(bytes <= (samples.div_ceil(SampleBatch::capacity_for(n))) * chunk_bytes(n));
+            }
         }
     }
 }
