@@ -544,6 +544,10 @@ pub struct Timings {
     pub classical_s: f64,
     /// The direct implicit integration (on its own thread, overlapping the others).
     pub direct_s: f64,
+    /// Seconds the direct integration, on its own thread, stood still because the sample
+    /// loop had not yet taken the samples it had sent (its channel full: a client reading
+    /// slowly, or a stage of the run's own thread taking longer than the integration).
+    pub direct_waited_s: f64,
     /// Indicators (peaks, RMS, periods, reactions) at every sample.
     pub indicators_s: f64,
     /// Handing events to the transport: building, serializing and writing them out.

@@ -1088,8 +1088,9 @@ impl Prepared {
         let direct_result = match direct {
             Direct::Feed(feed) => {
                 // `drain` hands over what is buffered after every chunk, the last included.
-                let (result, busy_s) = feed.drain(&mut on_sample);
+                let (result, busy_s, waited_s) = feed.drain(&mut on_sample);
                 direct_busy_s = Some(busy_s);
+                timings.direct_waited_s = waited_s;
                 Some(result)
             }
             Direct::Inline => {

@@ -56,12 +56,17 @@ struct Chunk {
     q: Vec<f64>,
 }
 
-/// How the integration ended, and the seconds it computed (its time blocked on a full
-/// channel, waiting for the run's thread, not counted).
+/// How the integration ended, the seconds it computed and the seconds it waited, blocked
+/// on a full channel, for the run's thread.
 struct Finished {
     result: Result<DirectStats, SolveError>,
     busy_s: f64,
+    waited_s: f64,
 }
+
+/// What [`Feed::drain`] returns: how the integration ended, the seconds it computed and
+/// the seconds it waited for the run's thread.
+pub(super) type Drained = (Result<DirectStats, SolveError>, f64, f64);
 
 /// A direct integration running on its own thread.
 pub(super) struct Feed<'scope> {
@@ -154,13 +159,15 @@ fn produce(
     Finished {
         result,
         busy_s: (started.elapsed().saturating_sub(waiting)).as_secs_f64(),
+        waited_s: waiting.as_secs_f64(),
     }
 }
 
 impl Feed<'_> {
     /// Hand every sample to `on_sample` in order (`Some((k, t_k, q_k))`), and `None` after
     /// each chunk (the run's thread processes what it has buffered); stop taking them at the
-    /// first `Break`. Returns the integration's result and its computing seconds.
+    /// first `Break`. Returns the integration's result, its computing seconds and its
+    /// seconds waiting for the run's thread.
     ///
     /// # Panics
     /// Again, with the same payload, when the integration panicked.
@@ -168,7 +175,7 @@ impl Feed<'_> {
     pub(super) fn drain(
         self,
         on_sample: &mut dyn FnMut(Option<(usize, f64, Option<&[f64]>)>) -> ControlFlow<()>,
-    ) -> (Result<DirectStats, SolveError>, f64) {
+    ) -> Drained {
         let n = self.n;
         'chunks: for chunk in self.rx.iter() {
             for (i, &t) in chunk.t.iter().enumerate() {
@@ -186,7 +193,7 @@ impl Feed<'_> {
         let joined = self.handle.join();
         drop(self.placed);
         match joined {
-            Ok(f) => (f.result, f.busy_s),
+            Ok(f) => (f.result, f.busy_s, f.waited_s),
             Err(panic) => resume_unwind(panic),
         }
     }
@@ -235,7 +242,7 @@ mod tests {
                 std::thread::sleep(Duration::from_millis(1));
             }
             let mut seen = Vec::new();
-            let (result, busy_s) = feed.drain(&mut |s| {
+            let (result, busy_s, waited_s) = feed.drain(&mut |s| {
                 if let Some((k, t, q)) = s {
                     assert_eq!(q.map(<[f64]>::len), Some(2));
                     seen.push((k, t));
@@ -243,11 +250,40 @@ mod tests {
                 ControlFlow::Continue(())
             });
             assert!(result.is_ok() && busy_s > 0.0);
+            // It sent every chunk into the channel without blocking.
+            assert!(waited_s < 0.5, "waited {waited_s} s");
             assert_eq!(seen.len(), count);
             assert!(seen
                 .iter()
                 .enumerate()
                 .all(|(i, &(k, t))| k == i && t == sampling.time(i)));
+        });
+    }
+
+    /// Beyond what the channel holds, the integration waits for the run's thread, and says
+    /// how long: here a run's thread that takes nothing for a second.
+    #[test]
+    fn the_integration_reports_its_wait_for_the_run_thread() {
+        let sys = system();
+        let y0 = [0.01, -0.02, 0.0, 0.0];
+        let settings = DirectSettings::default();
+        let sampling = Sampling {
+            t_end_s: 60.0,
+            interval_s: 0.005,
+        };
+        let chunks = sampling.count().div_ceil(SampleBatch::capacity_for(2));
+        assert!(chunks > channel_chunks(2) + 2);
+        std::thread::scope(|scope| {
+            let feed = start(scope, &sys, &y0, &settings, &sampling, 10_000_000).unwrap();
+            std::thread::sleep(Duration::from_secs(1));
+            let mut taken = 0;
+            let (result, _, waited_s) = feed.drain(&mut |s| {
+                taken += usize::from(s.is_some());
+                ControlFlow::Continue(())
+            });
+            assert!(result.is_ok());
+            assert_eq!(taken, sampling.count());
+            assert!((0.5..60.0).contains(&waited_s), "waited {waited_s} s");
         });
     }
 
