@@ -205,15 +205,26 @@ mod tests {
     use nalgebra::DMatrix;
     use std::time::Duration;
 
-    /// Two masses on springs with dampers: 2001 samples, 32 chunks of 64.
-    fn system() -> LinearSystem {
-        LinearSystem {
+    /// The direct integration of two masses on springs with dampers, sampled every 5 ms up
+    /// to `t_end_s`, fed to `take` (chunks of 64 samples).
+    fn feed<R>(t_end_s: f64, take: impl for<'s> FnOnce(Feed<'s>, &Sampling) -> R) -> R {
+        let sys = LinearSystem {
             sparse: None,
             coordinates: vec!["a".into(), "b".into()],
             m: DMatrix::from_row_slice(2, 2, &[10.0, 0.0, 0.0, 2.0]),
             f: DMatrix::from_row_slice(2, 2, &[30.0, -5.0, -5.0, 5.0]),
             k: DMatrix::from_row_slice(2, 2, &[3e4, -1e4, -1e4, 1e4]),
-        }
+        };
+        let y0 = [0.01, -0.02, 0.0, 0.0];
+        let settings = DirectSettings::default();
+        let sampling = Sampling {
+            t_end_s,
+            interval_s: 0.005,
+        };
+        std::thread::scope(|scope| {
+            let feed = start(scope, &sys, &y0, &settings, &sampling, 10_000_000).unwrap();
+            take(feed, &sampling)
+        })
     }
 
     /// A run whose samples fit in [`CHANNEL_BYTES`] is integrated to its end while the
@@ -221,18 +232,10 @@ mod tests {
     /// waits for the analysis. The samples then arrive all, in order.
     #[test]
     fn the_integration_does_not_wait_for_a_busy_run_thread() {
-        let sys = system();
-        let y0 = [0.01, -0.02, 0.0, 0.0];
-        let settings = DirectSettings::default();
-        let sampling = Sampling {
-            t_end_s: 10.0,
-            interval_s: 0.005,
-        };
-        let count = sampling.count();
-        assert!(count.div_ceil(SampleBatch::capacity_for(2)) > 30);
-        assert!(in_flight_bytes(2, count) < CHANNEL_BYTES);
-        std::thread::scope(|scope| {
-            let feed = start(scope, &sys, &y0, &settings, &sampling, 1_000_000).unwrap();
+        feed(10.0, |feed, sampling| {
+            let count = sampling.count();
+            assert!(count.div_ceil(SampleBatch::capacity_for(2)) > 30);
+            assert!(in_flight_bytes(2, count) < CHANNEL_BYTES);
             let waited = Instant::now();
             while !feed.handle.is_finished() {
                 assert!(
@@ -264,17 +267,9 @@ mod tests {
     /// how long: here a run's thread that takes nothing for a second.
     #[test]
     fn the_integration_reports_its_wait_for_the_run_thread() {
-        let sys = system();
-        let y0 = [0.01, -0.02, 0.0, 0.0];
-        let settings = DirectSettings::default();
-        let sampling = Sampling {
-            t_end_s: 60.0,
-            interval_s: 0.005,
-        };
-        let chunks = sampling.count().div_ceil(SampleBatch::capacity_for(2));
-        assert!(chunks > channel_chunks(2) + 2);
-        std::thread::scope(|scope| {
-            let feed = start(scope, &sys, &y0, &settings, &sampling, 10_000_000).unwrap();
+        feed(60.0, |feed, sampling| {
+            let chunks = sampling.count().div_ceil(SampleBatch::capacity_for(2));
+            assert!(chunks > channel_chunks(2) + 2);
             std::thread::sleep(Duration::from_secs(1));
             let mut taken = 0;
             let (result, _, waited_s) = feed.drain(&mut |s| {
