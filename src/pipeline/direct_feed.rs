@@ -5,8 +5,10 @@
 //! while the run's own thread analyses, samples the exact and classical solutions,
 //! accumulates the indicators and writes the output; its samples (their displacements)
 //! cross over in chunks of at most one sample batch through a bounded channel
-//! ([`channel_chunks`]), so memory stays constant. The run's thread takes them in order, exactly as it took them from the
-//! integrator's callback before: same samples, same order, same events.
+//! ([`channel_chunks`]: up to 16 MiB, so that the integration need not wait while the
+//! analysis runs), so memory stays constant. The run's thread takes them in order, exactly
+//! as it took them from the integrator's callback before: same samples, same order, same
+//! events.
 //!
 //! Stopping: when the run's thread stops taking samples (the client went away, the wall
 //! time passed, another stage failed) it drops the receiving end; the integrator's next
