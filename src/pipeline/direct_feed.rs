@@ -13,7 +13,10 @@
 //! Stopping: when the run's thread stops taking samples (the client went away, the wall
 //! time passed, another stage failed) it drops the receiving end; the integrator's next
 //! sample then finds no one to hand it to and stops the integration (`SolveError::Stopped`).
-//! The thread is joined before the run returns.
+//! An integration that ends sends its result after its last samples, so the run's thread
+//! goes on to the summary while the direct thread exits (its stack handed back, 15-260 µs
+//! on the project's machine); the scope joins it before the run returns. A run that stops
+//! early joins it at once, and so learns a panic's payload.
 
 use super::placement::{self, Placed};
 use super::{SampleBatch, SAMPLE_BATCH_MAX_WAIT_S};
@@ -58,8 +61,15 @@ struct Chunk {
     q: Vec<f64>,
 }
 
+/// What crosses the channel: samples, then how the integration ended.
+enum Message {
+    Chunk(Chunk),
+    Done(Finished),
+}
+
 /// How the integration ended, the seconds it computed and the seconds it waited, blocked
 /// on a full channel, for the run's thread.
+#[derive(Clone)]
 struct Finished {
     result: Result<DirectStats, SolveError>,
     busy_s: f64,
@@ -73,7 +83,7 @@ pub(super) type Drained = (Result<DirectStats, SolveError>, f64, f64);
 /// A direct integration running on its own thread.
 pub(super) struct Feed<'scope> {
     n: usize,
-    rx: Receiver<Chunk>,
+    rx: Receiver<Message>,
     handle: ScopedJoinHandle<'scope, Finished>,
     /// The run's thread keeps off the direct thread's CPU until the join (`placement`).
     placed: Placed,
@@ -109,7 +119,8 @@ pub(super) fn start<'scope, 'env>(
 
 /// The integration, its samples sent a chunk at a time: when the chunk is full, at the last
 /// sample, or [`SAMPLE_BATCH_MAX_WAIT_S`] after its first sample (a slow integration still
-/// streams). What is left when the integration ends, early or not, is sent before it.
+/// streams). What is left when the integration ends, early or not, is sent before it, and
+/// then how it ended (also returned, for a run's thread that stopped taking messages).
 fn produce(
     sys: &LinearSystem,
     y0: &[f64],
@@ -117,7 +128,7 @@ fn produce(
     sampling: &Sampling,
     max_steps: usize,
     capacity: usize,
-    tx: SyncSender<Chunk>,
+    tx: SyncSender<Message>,
 ) -> Finished {
     let n = sys.dofs();
     let count = sampling.count();
@@ -133,7 +144,8 @@ fn produce(
     let mut chunk_started = started;
     let send = |chunk: Chunk, waiting: &mut Duration| {
         let clock = Instant::now();
-        let sent = tx.send(chunk);
+        // Only whether it went: a chunk the run's thread no longer takes is dropped.
+        let sent = tx.send(Message::Chunk(chunk)).map_err(drop);
         *waiting += clock.elapsed();
         sent
     };
@@ -158,11 +170,13 @@ fn produce(
     if !chunk.t.is_empty() {
         let _ = send(chunk, &mut waiting);
     }
-    Finished {
+    let finished = Finished {
         result,
         busy_s: (started.elapsed().saturating_sub(waiting)).as_secs_f64(),
         waited_s: waiting.as_secs_f64(),
-    }
+    };
+    let _ = tx.send(Message::Done(finished.clone()));
+    finished
 }
 
 impl Feed<'_> {
@@ -179,7 +193,15 @@ impl Feed<'_> {
         on_sample: &mut dyn FnMut(Option<(usize, f64, Option<&[f64]>)>) -> ControlFlow<()>,
     ) -> Drained {
         let n = self.n;
-        'chunks: for chunk in self.rx.iter() {
+        let mut done = None;
+        'chunks: for message in self.rx.iter() {
+            let chunk = match message {
+                Message::Chunk(chunk) => chunk,
+                Message::Done(finished) => {
+                    done = Some(finished);
+                    break;
+                }
+            };
             for (i, &t) in chunk.t.iter().enumerate() {
                 let q = &chunk.q[n * i..n * (i + 1)];
                 if on_sample(Some((chunk.first + i, t, Some(q)))).is_break() {
@@ -192,6 +214,11 @@ impl Feed<'_> {
         }
         // The integration stops at its next sample, if it has not finished.
         drop(self.rx);
+        if let Some(f) = done {
+            // Its thread only exits now: the scope joins it.
+            drop(self.placed);
+            return (f.result, f.busy_s, f.waited_s);
+        }
         let joined = self.handle.join();
         drop(self.placed);
         match joined {
@@ -281,6 +308,25 @@ mod tests {
             assert!(result.is_ok());
             assert_eq!(taken, sampling.count());
             assert!((0.5..60.0).contains(&waited_s), "waited {waited_s} s");
+        });
+    }
+
+    /// A run's thread that stops taking samples stops the integration, and learns so from
+    /// the thread it joins: no result comes through the channel then.
+    #[test]
+    fn a_run_thread_that_stops_taking_samples_stops_the_integration() {
+        feed(60.0, |feed, _| {
+            let mut taken = 0;
+            let (result, _, _) = feed.drain(&mut |s| {
+                taken += usize::from(s.is_some());
+                if taken < 10 {
+                    ControlFlow::Continue(())
+                } else {
+                    ControlFlow::Break(())
+                }
+            });
+            assert_eq!(taken, 10);
+            assert_eq!(result, Err(SolveError::Stopped));
         });
     }
 
