@@ -14,7 +14,7 @@
 //! time passed, another stage failed) it drops the receiving end; the integrator's next
 //! sample then finds no one to hand it to and stops the integration (`SolveError::Stopped`).
 //! An integration that ends sends its result after its last samples, so the run's thread
-//! goes on to the summary while the direct thread exits (its stack handed back, 15-260 µs
+//! goes on to the summary while the direct thread exits (its stack handed back, 14-260 µs
 //! on the project's machine); the scope joins it before the run returns. A run that stops
 //! early joins it at once, and so learns a panic's payload.
 
@@ -85,7 +85,8 @@ pub(super) struct Feed<'scope> {
     n: usize,
     rx: Receiver<Message>,
     handle: ScopedJoinHandle<'scope, Finished>,
-    /// The run's thread keeps off the direct thread's CPU until the join (`placement`).
+    /// The run's thread keeps off the direct thread's CPU until the integration's result
+    /// (`placement`).
     placed: Placed,
 }
 

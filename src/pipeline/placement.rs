@@ -28,7 +28,8 @@ pub fn spread_direct_thread() {
 }
 
 /// While alive, the run's thread keeps off the direct thread's CPU; dropped (once the direct
-/// thread has been joined), the thread's own mask is back as it was.
+/// thread has handed over its result, or been joined), the thread's own mask is back as it
+/// was.
 pub(super) struct Placed {
     #[cfg(target_os = "linux")]
     restore: Option<linux::CpuSet>,
