@@ -226,3 +226,42 @@ pub fn admit(request: &RunRequest, limits: &Limits) -> Result<Estimate, InputErr
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    /// A 2000-DOF chain on the partial path, 101 samples, with the direct method `method`.
+    fn chain_request(method: &str) -> RunRequest {
+        let n = 2000;
+        let diagonal: Vec<usize> = (0..n).collect();
+        let body = json!({
+            "model": {
+                "kind": "matrices",
+                "coordinates": (0..n).map(|i| format!("q{i}")).collect::<Vec<_>>(),
+                "M": {"rows": diagonal, "cols": diagonal, "values": vec![1.0; n]},
+                "F": {"rows": diagonal, "cols": diagonal, "values": vec![0.5; n]},
+                "K": {"rows": diagonal, "cols": diagonal, "values": vec![1e4; n]},
+            },
+            "initial": {"displacement": {"q0": 0.01}},
+            "modes": {"count": 50},
+            "sampling": {"t_end_s": 0.5, "interval_s": 0.005},
+            "direct": {"method": method},
+        });
+        RunRequest::parse(body.to_string().as_bytes()).unwrap()
+    }
+
+    /// The direct integration may run a whole 2000-DOF run of 101 samples ahead of the
+    /// sample loop (pipeline::direct_feed): the estimate holds those displacements too.
+    #[test]
+    fn the_estimate_counts_the_direct_samples_in_flight() {
+        let limits = Limits::default();
+        let with = estimate(&chain_request("bdf"), &limits);
+        let without = estimate(&chain_request("none"), &limits);
+        assert_eq!(with.samples, 101);
+        let in_flight = with.memory_bytes - without.memory_bytes;
+        assert!(in_flight >= 101 * 2000 * 8, "{in_flight} bytes");
+        assert!(in_flight <= 16 << 20, "{in_flight} bytes");
+    }
+}

@@ -332,9 +332,14 @@ mod tests {
     }
 
     /// The bound holds for every size: at most [`CHANNEL_BYTES`] in the channel, plus the
-    /// chunk on either side.
+    /// chunk on either side; and it holds what the channel is sized for: a whole default
+    /// run (2001 samples of 6 DOF), a whole 2000-DOF chain (101 samples), 64 samples of
+    /// 20 000 DOF.
     #[test]
     fn samples_in_flight_stay_within_their_bound() {
+        for (n, samples, held) in [(6, 2001, 2001), (2000, 101, 101), (20_000, 101, 64)] {
+            assert!(in_flight_bytes(n, samples) >= 8 * n * held, "{n} DOFs");
+        }
         for n in [1, 6, 64, 2000, 20_000, 200_000] {
             for samples in [1, 100, 2001, 1_000_000] {
                 let bytes = in_flight_bytes(n, samples);
