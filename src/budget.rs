@@ -131,7 +131,7 @@ pub fn estimate(request: &RunRequest, limits: &Limits) -> Estimate {
     let nf = n as f64;
     let mut per_sample = SAMPLE_SECONDS + SAMPLE_SECONDS_PER_N2 * nf * nf;
     let direct_none = request.direct.method == DirectMethod::None;
-    let (path, analysis_s, memory) = match crate::analysis::modes_plan(request.modes, n) {
+    let (path, analysis_s, mut memory) = match crate::analysis::modes_plan(request.modes, n) {
         crate::analysis::ModesPlan::All => (
             "dense",
             DENSE_SECONDS_PER_N3 * nf * nf * nf,
@@ -152,13 +152,12 @@ pub fn estimate(request: &RunRequest, limits: &Limits) -> Estimate {
             )
         }
     };
-    // The direct samples that cross from the integration's thread to the run's.
-    let memory = if direct_none {
+    if direct_none {
         per_sample *= 0.5;
-        memory
     } else {
-        memory + crate::pipeline::direct_feed_bytes(n, samples) as f64
-    };
+        // The direct samples that cross from the integration's thread to the run's.
+        memory += crate::pipeline::direct_feed_bytes(n, samples) as f64;
+    }
     if request.nonlinear.is_some() {
         per_sample += NONLINEAR_SAMPLE_SECONDS;
     }
