@@ -148,7 +148,10 @@ pub fn stand_by() {
     let (spawned, placed) = placement::spawn_beside(placement::spread(), || {
         std::thread::Builder::new()
             .name("direct".into())
-            .spawn(move || jobs.recv().ok().map(|job| job()))
+            .spawn(move || {
+                warm_up();
+                jobs.recv().ok().map(|job| job())
+            })
     });
     if let Ok(handle) = spawned {
         let standby = Standby {
@@ -158,6 +161,21 @@ pub fn stand_by() {
         };
         STANDBY.with(|s| *s.borrow_mut() = Some(standby));
     }
+}
+
+/// Bytes of stack and of heap a standby thread touches while it waits: what the default
+/// machine's integration would otherwise fault in on its first steps, a page at a time, on
+/// the run's critical path (about 40 kB of stack and 28 kB of its allocation arena; a page
+/// fault costs 2-4 µs on the project's machine). The heap stays below glibc's trim
+/// threshold (128 KiB), so that what is freed stays mapped.
+const WARM_BYTES: usize = 64 << 10;
+
+/// Touch [`WARM_BYTES`] of the thread's stack and of its allocation arena.
+#[inline(never)]
+fn warm_up() {
+    let stack = [1u8; WARM_BYTES];
+    std::hint::black_box(&stack);
+    drop(std::hint::black_box(vec![1u8; WARM_BYTES]));
 }
 
 /// The calling thread's standby, if it has one.
