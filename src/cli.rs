@@ -419,22 +419,16 @@ pub fn main_with(cli: Cli) -> ExitCode {
                 ExitCode::from(1)
             }
         },
-        Command::Run { file } => {
-            // The direct integration's thread starts while the request is read and
-            // assembled, not after (README, Performance).
-            pipeline::spread_direct_thread();
-            pipeline::stand_by_direct_thread();
-            match prepare_run(&file) {
-                Ok(p) => {
-                    let control = Control::new(p.limits.max_wall_time_s);
-                    let bar = run_progress();
-                    let outcome = run_to_stdout(&p, &control, &bar);
-                    bar.finish_and_clear();
-                    exit_for(outcome)
-                }
-                Err(code) => code,
+        Command::Run { file } => match prepare_run(&file) {
+            Ok(p) => {
+                let control = Control::new(p.limits.max_wall_time_s);
+                let bar = run_progress();
+                let outcome = run_to_stdout(&p, &control, &bar);
+                bar.finish_and_clear();
+                exit_for(outcome)
             }
-        }
+            Err(code) => code,
+        },
         Command::Modes { file } => match prepare_run(&file) {
             Ok(p) => {
                 let control = Control::new(p.limits.max_wall_time_s);

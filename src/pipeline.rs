@@ -26,7 +26,6 @@ use std::time::{Duration, Instant};
 mod direct_feed;
 mod placement;
 pub use direct_feed::in_flight_bytes as direct_feed_bytes;
-pub use direct_feed::stand_by as stand_by_direct_thread;
 pub use placement::spread_direct_thread;
 
 /// Eigenvector condition number above which the exact solution uses the matrix exponential.
@@ -807,19 +806,12 @@ impl Prepared {
             // runs detached (above 64 DOF, every mode): a run stopped during that one is
             // released at once (`analyse_detached`), and is not to wait for the integration's
             // step in progress, a dense factorization of seconds at 2000 DOF.
-            let n = self.assembled.system.dofs();
-            // A thread that stood by (`stand_by_direct_thread`) integrates a small system, on
-            // a copy of it; otherwise it is let go at once, and with it the CPU it held.
-            let mut standby = direct_feed::take_standby().filter(|_| {
-                req.direct.method != DirectMethod::None && n <= DETACHED_ANALYSIS_ABOVE_DOFS
-            });
-            let start_direct = |standby: Option<direct_feed::Standby>| {
+            let start_direct = || {
                 if req.direct.method == DirectMethod::None {
                     return Direct::None;
                 }
                 direct_feed::start(
                     scope,
-                    standby,
                     &self.assembled.system,
                     &self.y0,
                     &req.direct,
@@ -828,17 +820,18 @@ impl Prepared {
                 )
                 .map_or(Direct::Inline, Direct::Feed)
             };
+            let n = self.assembled.system.dofs();
             let early = n <= DETACHED_ANALYSIS_ABOVE_DOFS
                 || matches!(
                     analysis::modes_plan(req.modes, n),
                     analysis::ModesPlan::Lowest(_)
                 );
-            let early_direct = early.then(|| start_direct(standby.take()));
+            let early_direct = early.then(start_direct);
             let analysis = match self.header(control, sink, &mut timings) {
                 Ok(v) => v,
                 Err(outcome) => return outcome,
             };
-            let direct = early_direct.unwrap_or_else(|| start_direct(standby.take()));
+            let direct = early_direct.unwrap_or_else(start_direct);
             self.run_nonlinear_beside(control, sink, out, started, timings, analysis, direct)
         })
     }

@@ -448,8 +448,7 @@ fn static_geometry_and_track_reactions_agree_with_the_statics() {
 /// chunks: the run's `direct` samples and statistics are the integrator's own, bit for bit,
 /// every one in its place. On the default machine (integrated beside its analysis) and on a
 /// 300-DOF chain on the partial path (integrated after it), 2001 and 501 samples in chunks
-/// of at most 64; each also with a thread that stood by, as the command line starts one
-/// (the default machine's run takes it, the chain's lets it go).
+/// of at most 64.
 #[test]
 fn direct_samples_cross_over_from_their_thread_unchanged() {
     use excavator_dyn::pipeline;
@@ -489,17 +488,9 @@ fn direct_samples_cross_over_from_their_thread_unchanged() {
             .stdout,
     )
     .expect("utf-8");
-    for (request, stood_by) in [
-        (&default_machine, false),
-        (&chain, false),
-        (&default_machine, true),
-        (&chain, true),
-    ] {
+    for request in [default_machine, chain] {
         let req = excavator_dyn::model::RunRequest::parse(request.as_bytes()).expect("parses");
         let prepared = pipeline::prepare(req, &Default::default()).expect("valid");
-        if stood_by {
-            pipeline::stand_by_direct_thread();
-        }
         let (events, outcome) = pipeline::collect(&prepared, &pipeline::Control::unlimited());
         assert_eq!(outcome, Outcome::Completed { verdict: None });
         let n = prepared.coordinates().len();

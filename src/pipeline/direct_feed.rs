@@ -17,13 +17,6 @@
 //! goes on to the summary while the direct thread exits (its stack handed back, 14-260 µs
 //! on the project's machine); the scope joins it before the run returns. A run that stops
 //! early joins it at once, and so learns a panic's payload.
-//!
-//! Standing by: a process that runs one small system (the command line) starts the thread
-//! before it reads the request ([`stand_by`]), so that the thread's start, 0.2-0.9 ms on the
-//! project's machine, is not on the run's critical path. The integration then works on a
-//! copy of the system, y0 and the settings (a system of at most
-//! [`super::DETACHED_ANALYSIS_ABOVE_DOFS`] DOFs: a few kilobytes), and the thread, not
-//! scoped, is joined only by a run that stops early; otherwise it exits on its own.
 
 use super::placement::{self, Placed};
 use super::{SampleBatch, SAMPLE_BATCH_MAX_WAIT_S};
@@ -31,11 +24,10 @@ use crate::model::{DirectSettings, Sampling};
 use crate::solutions::direct::{self, DirectStats};
 use crate::solutions::SolveError;
 use crate::system::LinearSystem;
-use std::cell::RefCell;
 use std::ops::ControlFlow;
 use std::panic::resume_unwind;
 use std::sync::mpsc::{self, Receiver, SyncSender};
-use std::thread::{JoinHandle, Scope, ScopedJoinHandle};
+use std::thread::{Scope, ScopedJoinHandle};
 use std::time::{Duration, Instant};
 
 /// Bytes of samples the channel holds at most: enough that the integration does not wait
@@ -92,103 +84,16 @@ pub(super) type Drained = (Result<DirectStats, SolveError>, f64, f64);
 pub(super) struct Feed<'scope> {
     n: usize,
     rx: Receiver<Message>,
-    handle: Handle<'scope>,
+    handle: ScopedJoinHandle<'scope, Finished>,
     /// The run's thread keeps off the direct thread's CPU until the integration's result
     /// (`placement`).
     placed: Placed,
 }
 
-/// The direct thread: one of the run's scope, or one that stood by.
-enum Handle<'scope> {
-    Scoped(ScopedJoinHandle<'scope, Finished>),
-    /// `None`: it was let go before an integration came.
-    Standby(JoinHandle<Option<Finished>>),
-}
-
-impl Handle<'_> {
-    fn join(self) -> std::thread::Result<Option<Finished>> {
-        match self {
-            Handle::Scoped(h) => h.join().map(Some),
-            Handle::Standby(h) => h.join(),
-        }
-    }
-
-    #[cfg(test)]
-    fn is_finished(&self) -> bool {
-        match self {
-            Handle::Scoped(h) => h.is_finished(),
-            Handle::Standby(h) => h.is_finished(),
-        }
-    }
-}
-
-/// An integration handed to a thread that stands by.
-type Job = Box<dyn FnOnce() -> Finished + Send>;
-
-/// A thread started ahead of its integration ([`stand_by`]), waiting for it; dropped, it
-/// is let go (it exits), and the calling thread's CPU mask comes back.
-pub(super) struct Standby {
-    job: SyncSender<Job>,
-    handle: JoinHandle<Option<Finished>>,
-    placed: Placed,
-}
-
-thread_local! {
-    /// The calling thread's standby: it placed itself beside it ([`placement`]), so only
-    /// this thread's run may take it.
-    static STANDBY: RefCell<Option<Standby>> = const { RefCell::new(None) };
-}
-
-/// Start the thread of the calling thread's next direct integration now, placed as that
-/// integration's would be (`placement::spread`), waiting for it. For a process that runs one
-/// system: its run takes it ([`take_standby`]) if the system is small, and lets it go
-/// otherwise. No thread to be had: the run starts one as it would have.
-pub fn stand_by() {
-    let (job, jobs) = mpsc::sync_channel::<Job>(1);
-    let (spawned, placed) = placement::spawn_beside(placement::spread(), || {
-        std::thread::Builder::new()
-            .name("direct".into())
-            .spawn(move || {
-                warm_up();
-                jobs.recv().ok().map(|job| job())
-            })
-    });
-    if let Ok(handle) = spawned {
-        let standby = Standby {
-            job,
-            handle,
-            placed,
-        };
-        STANDBY.with(|s| *s.borrow_mut() = Some(standby));
-    }
-}
-
-/// Bytes of stack and of heap a standby thread touches while it waits: what the default
-/// machine's integration would otherwise fault in on its first steps, a page at a time, on
-/// the run's critical path (about 40 kB of stack and 28 kB of its allocation arena; a page
-/// fault costs 2-4 µs on the project's machine). The heap stays below glibc's trim
-/// threshold (128 KiB), so that what is freed stays mapped.
-const WARM_BYTES: usize = 64 << 10;
-
-/// Touch [`WARM_BYTES`] of the thread's stack and of its allocation arena.
-#[inline(never)]
-fn warm_up() {
-    let stack = [1u8; WARM_BYTES];
-    std::hint::black_box(&stack);
-    drop(std::hint::black_box(vec![1u8; WARM_BYTES]));
-}
-
-/// The calling thread's standby, if it has one.
-pub(super) fn take_standby() -> Option<Standby> {
-    STANDBY.with(|s| s.borrow_mut().take())
-}
-
-/// Start the direct integration of `sys` on `standby`, on a copy of what it needs, or on a
-/// thread of `scope`; `None` when no thread is to be had (the caller then integrates in
-/// line).
+/// Start the direct integration of `sys` on a thread of `scope`; `None` when no thread is
+/// to be had (the caller then integrates in line).
 pub(super) fn start<'scope, 'env>(
     scope: &'scope Scope<'scope, 'env>,
-    standby: Option<Standby>,
     sys: &'env LinearSystem,
     y0: &'env [f64],
     settings: &'env DirectSettings,
@@ -198,22 +103,6 @@ pub(super) fn start<'scope, 'env>(
     let n = sys.dofs();
     let capacity = SampleBatch::capacity_for(n);
     let (tx, rx) = mpsc::sync_channel(channel_chunks(n));
-    if let Some(standby) = standby {
-        let (sys, y0) = (sys.clone(), y0.to_vec());
-        let (settings, sampling, to_run) = (settings.clone(), sampling.clone(), tx.clone());
-        let job: Job =
-            Box::new(move || produce(&sys, &y0, &settings, &sampling, max_steps, capacity, to_run));
-        // Sent: the thread takes it (it does nothing else). Not: it is gone, and a thread of
-        // the scope integrates instead, placed anew.
-        if standby.job.send(job).is_ok() {
-            return Some(Feed {
-                n,
-                rx,
-                handle: Handle::Standby(standby.handle),
-                placed: standby.placed,
-            });
-        }
-    }
     let (handle, placed) = placement::spawn_beside(placement::spread(), || {
         std::thread::Builder::new()
             .name("direct".into())
@@ -224,7 +113,7 @@ pub(super) fn start<'scope, 'env>(
     Some(Feed {
         n,
         rx,
-        handle: Handle::Scoped(handle.ok()?),
+        handle: handle.ok()?,
         placed,
     })
 }
@@ -327,16 +216,14 @@ impl Feed<'_> {
         // The integration stops at its next sample, if it has not finished.
         drop(self.rx);
         if let Some(f) = done {
-            // Its thread only exits now: the scope joins it (one that stood by exits on its
-            // own).
+            // Its thread only exits now: the scope joins it.
             drop(self.placed);
             return (f.result, f.busy_s, f.waited_s);
         }
         let joined = self.handle.join();
         drop(self.placed);
         match joined {
-            Ok(Some(f)) => (f.result, f.busy_s, f.waited_s),
-            Ok(None) => (Err(SolveError::Stopped), 0.0, 0.0),
+            Ok(f) => (f.result, f.busy_s, f.waited_s),
             Err(panic) => resume_unwind(panic),
         }
     }
@@ -351,15 +238,6 @@ mod tests {
     /// The direct integration of two masses on springs with dampers, sampled every 5 ms up
     /// to `t_end_s`, fed to `take` (chunks of 64 samples).
     fn feed<R>(t_end_s: f64, take: impl for<'s> FnOnce(Feed<'s>, &Sampling) -> R) -> R {
-        feed_on(None, t_end_s, take)
-    }
-
-    /// The same, on `standby` if given.
-    fn feed_on<R>(
-        standby: Option<Standby>,
-        t_end_s: f64,
-        take: impl for<'s> FnOnce(Feed<'s>, &Sampling) -> R,
-    ) -> R {
         let sys = LinearSystem {
             sparse: None,
             coordinates: vec!["a".into(), "b".into()],
@@ -374,7 +252,7 @@ mod tests {
             interval_s: 0.005,
         };
         std::thread::scope(|scope| {
-            let feed = start(scope, standby, &sys, &y0, &settings, &sampling, 10_000_000).unwrap();
+            let feed = start(scope, &sys, &y0, &settings, &sampling, 10_000_000).unwrap();
             take(feed, &sampling)
         })
     }
@@ -435,70 +313,22 @@ mod tests {
     }
 
     /// A run's thread that stops taking samples stops the integration, and learns so from
-    /// the thread it joins: no result comes through the channel then. On a thread of the
-    /// scope and on one that stood by.
+    /// the thread it joins: no result comes through the channel then.
     #[test]
     fn a_run_thread_that_stops_taking_samples_stops_the_integration() {
-        for stood_by in [false, true] {
-            if stood_by {
-                stand_by();
-            }
-            feed_on(take_standby(), 60.0, |feed, _| {
-                assert_eq!(matches!(feed.handle, Handle::Standby(_)), stood_by);
-                let mut taken = 0;
-                let (result, _, _) = feed.drain(&mut |s| {
-                    taken += usize::from(s.is_some());
-                    if taken < 10 {
-                        ControlFlow::Continue(())
-                    } else {
-                        ControlFlow::Break(())
-                    }
-                });
-                assert_eq!(taken, 10);
-                assert_eq!(result, Err(SolveError::Stopped));
-            });
-        }
-    }
-
-    /// A thread that stood by integrates (a copy of) the run's system: the same samples and
-    /// result as a thread of the run's scope. Only the thread that asked for it takes it, once;
-    /// let go before an integration came, it exits without one.
-    #[test]
-    fn a_thread_that_stood_by_integrates_what_a_scoped_one_does() {
-        type Taken = (Result<DirectStats, SolveError>, Vec<(usize, f64, Vec<f64>)>);
-        fn all(feed: Feed<'_>) -> Taken {
-            let mut seen = Vec::new();
+        feed(60.0, |feed, _| {
+            let mut taken = 0;
             let (result, _, _) = feed.drain(&mut |s| {
-                if let Some((k, t, q)) = s {
-                    seen.push((k, t, q.expect("direct").to_vec()));
+                taken += usize::from(s.is_some());
+                if taken < 10 {
+                    ControlFlow::Continue(())
+                } else {
+                    ControlFlow::Break(())
                 }
-                ControlFlow::Continue(())
             });
-            (result, seen)
-        }
-        let scoped = feed(2.0, |feed, _| {
-            assert!(matches!(feed.handle, Handle::Scoped(_)));
-            all(feed)
+            assert_eq!(taken, 10);
+            assert_eq!(result, Err(SolveError::Stopped));
         });
-        assert!(scoped.0.is_ok() && scoped.1.len() == 401);
-
-        stand_by();
-        let elsewhere = std::thread::spawn(|| take_standby().is_some())
-            .join()
-            .unwrap();
-        assert!(!elsewhere, "another thread's run took it");
-        let standby = take_standby().expect("it stands by");
-        assert!(take_standby().is_none(), "taken twice");
-        let stood_by = feed_on(Some(standby), 2.0, |feed, _| {
-            assert!(matches!(feed.handle, Handle::Standby(_)));
-            all(feed)
-        });
-        assert_eq!(stood_by, scoped);
-
-        stand_by();
-        let Standby { job, handle, .. } = take_standby().expect("it stands by");
-        drop(job);
-        assert!(matches!(handle.join(), Ok(None)));
     }
 
     /// The bound holds for every size: at most [`CHANNEL_BYTES`] in the channel, plus the
