@@ -5,7 +5,8 @@
 # `--target` set to the host's own triple confines the flag to the binary: without it
 # cargo would apply it to the build scripts and proc-macros too, which cannot be static.
 #
-#   ci/build-dist.sh            # -> target/<host>/dist/excavator-dyn (~8 min on 2 cores)
+#   ci/build-dist.sh            # -> target/<host>/dist/excavator-dyn (~8 min on 2 cores;
+#                               #    under $CARGO_TARGET_DIR if set)
 #
 # Extra arguments go to cargo (e.g. --bin excavator-dyn). bench/compare_scipy.py times this
 # binary when it exists.
@@ -14,7 +15,7 @@ cd "$(dirname "$0")/.."
 host="$(rustc -vV | sed -n 's/^host: //p')"
 RUSTFLAGS="${RUSTFLAGS:+$RUSTFLAGS }-C target-feature=+crt-static" \
   cargo build --profile dist --locked --target "$host" "$@"
-bin="target/$host/dist/excavator-dyn"
+bin="${CARGO_TARGET_DIR:-target}/$host/dist/excavator-dyn"
 if ! { ldd "$bin" 2>&1 || true; } | grep -Eq 'statically linked|not a dynamic executable'; then
   echo "ci/build-dist.sh: $bin is dynamically linked" >&2
   exit 1
