@@ -215,14 +215,11 @@ impl Feed<'_> {
         }
         // The integration stops at its next sample, if it has not finished.
         drop(self.rx);
-        if let Some(f) = done {
-            // Its thread only exits now: the scope joins it.
-            drop(self.placed);
-            return (f.result, f.busy_s, f.waited_s);
-        }
-        let joined = self.handle.join();
+        // With its result in hand the thread is not waited for (it exits now, and the scope
+        // joins it); without, it is joined here.
+        let finished = done.map_or_else(|| self.handle.join(), Ok);
         drop(self.placed);
-        match joined {
+        match finished {
             Ok(f) => (f.result, f.busy_s, f.waited_s),
             Err(panic) => resume_unwind(panic),
         }
