@@ -17,6 +17,12 @@
 //! goes on to the summary while the direct thread exits (its stack handed back, 14-260 µs
 //! on the project's machine); the scope joins it before the run returns. A run that stops
 //! early joins it at once, and so learns a panic's payload.
+//!
+//! Waiting: a run's thread on a CPU of its own (`placement`: the command line) polls the
+//! channel for up to [`POLL_BEFORE_SLEEP`] before it sleeps on it. A sleeping receiver has to
+//! be woken by the sender, and in a virtual machine waking a thread whose CPU has gone idle
+//! costs the integration, which is the one that wakes it, tens of microseconds at a time
+//! (README, Performance). Elsewhere (the service) it sleeps at once: its CPUs are shared.
 
 use super::placement::{self, Placed};
 use super::{SampleBatch, SAMPLE_BATCH_MAX_WAIT_S};
@@ -26,7 +32,7 @@ use crate::solutions::SolveError;
 use crate::system::LinearSystem;
 use std::ops::ControlFlow;
 use std::panic::resume_unwind;
-use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError};
 use std::thread::{Scope, ScopedJoinHandle};
 use std::time::{Duration, Instant};
 
@@ -34,6 +40,11 @@ use std::time::{Duration, Instant};
 /// while the run's thread is still in the analysis (a 2000-DOF chain's 50 lowest modes
 /// take as long as the first half of its integration), and a bound on the run's memory.
 const CHANNEL_BYTES: usize = 16 << 20;
+
+/// How long a run's thread with a CPU of its own polls for the next chunk before it sleeps
+/// on the channel: twice the time between two of the default run's chunks (~80 µs); a
+/// longer wait (a large system's chunk) then costs at most this much polling per chunk.
+const POLL_BEFORE_SLEEP: Duration = Duration::from_micros(200);
 
 /// Chunks in flight between the two threads beyond the one each holds: as many as
 /// [`CHANNEL_BYTES`] takes, at least 2 and at most 64 (the channel's slots are allocated
@@ -88,6 +99,8 @@ pub(super) struct Feed<'scope> {
     /// The run's thread keeps off the direct thread's CPU until the integration's result
     /// (`placement`).
     placed: Placed,
+    /// How long [`Feed::drain`] polls for a message before it sleeps on the channel.
+    poll: Duration,
 }
 
 /// Start the direct integration of `sys` on a thread of `scope`; `None` when no thread is
@@ -110,12 +123,35 @@ pub(super) fn start<'scope, 'env>(
                 produce(sys, y0, settings, sampling, max_steps, capacity, tx)
             })
     });
+    let poll = if placed.has_own_cpu() {
+        POLL_BEFORE_SLEEP
+    } else {
+        Duration::ZERO
+    };
     Some(Feed {
         n,
         rx,
         handle: handle.ok()?,
         placed,
+        poll,
     })
+}
+
+/// The next message, or `None` once the sender is gone: polled for up to `poll`, then
+/// waited for asleep.
+fn next_message<T>(rx: &Receiver<T>, poll: Duration) -> Option<T> {
+    if !poll.is_zero() {
+        let polling = Instant::now();
+        loop {
+            match rx.try_recv() {
+                Ok(message) => return Some(message),
+                Err(TryRecvError::Disconnected) => return None,
+                Err(TryRecvError::Empty) if polling.elapsed() >= poll => break,
+                Err(TryRecvError::Empty) => (0..64).for_each(|_| std::hint::spin_loop()),
+            }
+        }
+    }
+    rx.recv().ok()
 }
 
 /// The integration, its samples sent a chunk at a time: when the chunk is full, at the last
@@ -195,7 +231,8 @@ impl Feed<'_> {
     ) -> Drained {
         let n = self.n;
         let mut done = None;
-        'chunks: for message in self.rx.iter() {
+        let (rx, poll) = (&self.rx, self.poll);
+        'chunks: for message in std::iter::from_fn(|| next_message(rx, poll)) {
             let chunk = match message {
                 Message::Chunk(chunk) => chunk,
                 Message::Done(finished) => {
@@ -326,6 +363,55 @@ mod tests {
             assert_eq!(taken, 10);
             assert_eq!(result, Err(SolveError::Stopped));
         });
+    }
+
+    /// Polling hands over the same samples, in the same order, as sleeping on the channel.
+    #[test]
+    fn a_polling_run_thread_takes_the_same_samples() {
+        let take = |poll: Duration| {
+            feed(10.0, |mut feed, _| {
+                feed.poll = poll;
+                let mut seen = Vec::new();
+                let (result, _, _) = feed.drain(&mut |s| {
+                    if let Some((k, t, q)) = s {
+                        seen.push((k, t, q.map(<[f64]>::to_vec)));
+                    }
+                    ControlFlow::Continue(())
+                });
+                (result, seen)
+            })
+        };
+        let (slept, polled) = (take(Duration::ZERO), take(POLL_BEFORE_SLEEP));
+        assert!(slept.0.is_ok() && polled.0.is_ok());
+        assert_eq!(slept.1.len(), 2001);
+        assert_eq!(slept.1, polled.1);
+    }
+
+    /// A message later than the poll still arrives (the receiver then sleeps on the
+    /// channel), and a sender that goes away ends the polling at once, not after it.
+    #[test]
+    fn the_poll_ends_in_a_sleep_or_when_the_sender_is_gone() {
+        let (tx, rx) = mpsc::sync_channel(1);
+        let late = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(50));
+            tx.send(7).unwrap();
+        });
+        assert_eq!(next_message(&rx, Duration::from_millis(1)), Some(7));
+        late.join().unwrap();
+        assert_eq!(next_message(&rx, Duration::from_millis(1)), None);
+
+        let (tx, rx) = mpsc::sync_channel::<u8>(1);
+        let gone = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(10));
+            drop(tx);
+        });
+        let polling = Instant::now();
+        assert_eq!(next_message(&rx, Duration::from_secs(60)), None);
+        assert!(
+            polling.elapsed() < Duration::from_secs(10),
+            "polled on after the sender was gone"
+        );
+        gone.join().unwrap();
     }
 
     /// The bound holds for every size: at most [`CHANNEL_BYTES`] in the channel, plus the

@@ -35,6 +35,17 @@ pub(super) struct Placed {
     restore: Option<linux::CpuSet>,
 }
 
+impl Placed {
+    /// Whether the run's thread has a CPU to itself beside the direct thread's (the spread
+    /// took effect): what it spends waiting there is taken from no one.
+    pub(super) fn has_own_cpu(&self) -> bool {
+        #[cfg(target_os = "linux")]
+        return self.restore.is_some();
+        #[cfg(not(target_os = "linux"))]
+        false
+    }
+}
+
 impl Drop for Placed {
     fn drop(&mut self) {
         #[cfg(target_os = "linux")]
