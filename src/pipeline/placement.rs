@@ -6,16 +6,19 @@
 //! virtual CPUs (as this project's machines do) keeps both on one CPU, taking turns, while
 //! the other CPU idles: the direct integration then waits for the run's thread at every
 //! hand-over, and the two threads' work adds up on the critical path. A process that runs
-//! one system therefore asks for the spread ([`spread_direct_thread`]): the direct thread is
-//! started on another CPU the process may use, and the run's thread keeps off that CPU until
-//! the direct thread ends. The service does not: its runs share the CPUs among themselves,
-//! and the scheduler places them. The measurements are in the README (Performance).
+//! one system therefore asks for the spread ([`spread_direct_thread`]): the direct thread gets
+//! a CPU of its own among those the process may use, and the run's thread keeps off that CPU
+//! until the direct thread ends. The service does not: its runs share the CPUs among
+//! themselves, and the scheduler places them. The measurements are in the README
+//! (Performance).
 //!
 //! The spread is set through the CPU affinity masks, by inheritance: the run's thread narrows
-//! its own mask to the chosen CPU, starts the thread (which inherits that mask, so it starts
-//! on that CPU rather than waiting for a turn on the run's), and takes the rest of its mask
-//! back. A process that may use one CPU only, a failed call, or another operating system:
-//! the thread is started as it would be otherwise.
+//! its own mask to the CPU it runs on, starts the thread (which inherits that mask), and
+//! moves itself to the rest of its mask. The new thread then has that CPU to itself at once,
+//! and only the run's thread migrates, once. (Narrowing the run's thread to another CPU
+//! first, starting the thread there and coming back moved it twice, and the new thread
+//! waited for both moves; README, Performance.) A process that may use one CPU only, a
+//! failed call, or another operating system: the thread is started as it would be otherwise.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -61,22 +64,26 @@ pub(super) fn spread() -> bool {
 }
 
 /// Call `spawn` (which starts one thread) so that, with `spread` and two CPUs to use, the new
-/// thread starts on another CPU than the calling thread's.
+/// thread has the calling thread's CPU to itself and the calling thread moves to another.
 pub(super) fn spawn_beside<T>(spread: bool, spawn: impl FnOnce() -> T) -> (T, Placed) {
     #[cfg(not(target_os = "linux"))]
     let _ = spread;
     #[cfg(target_os = "linux")]
     if spread {
-        if let Some((restore, theirs)) = linux::narrow_to_another_cpu() {
+        if let Some((restore, here)) = linux::narrow_to_this_cpu() {
             let spawned = spawn();
-            // The run's thread: everything it had but the new thread's CPU.
+            // The run's thread: everything it had but the new thread's CPU; if it cannot
+            // move, its whole mask again (the two threads are not kept on one CPU).
             let mut rest = restore.clone();
-            rest.clear(theirs);
-            linux::set_own(&rest);
+            rest.clear(here);
+            let moved = linux::set_own(&rest);
+            if !moved {
+                linux::set_own(&restore);
+            }
             return (
                 spawned,
                 Placed {
-                    restore: Some(restore),
+                    restore: moved.then_some(restore),
                 },
             );
         }
@@ -142,22 +149,19 @@ mod linux {
         unsafe { libc::sched_setaffinity(0, SIZE, &set.0) == 0 }
     }
 
-    /// Narrow the calling thread to one allowed CPU other than the one it runs on (the next
-    /// one up, wrapping: processes on different CPUs pick different ones). Returns the mask
-    /// it had and the CPU taken, or `None` (nothing changed) when there is no other CPU.
-    pub(super) fn narrow_to_another_cpu() -> Option<(CpuSet, usize)> {
+    /// Narrow the calling thread to the CPU it runs on, when its mask allows another one to
+    /// move to. Returns the mask it had and that CPU, or `None` (nothing changed) when there
+    /// is no other CPU.
+    pub(super) fn narrow_to_this_cpu() -> Option<(CpuSet, usize)> {
         let mask = own();
         // SAFETY: no arguments; returns the CPU the calling thread runs on, or -1.
         let here = usize::try_from(unsafe { libc::sched_getcpu() }).ok()?;
-        let allowed: Vec<usize> = mask.cpus().collect();
-        let other = allowed
-            .iter()
-            .copied()
-            .find(|&c| c > here)
-            .or_else(|| allowed.iter().copied().find(|&c| c != here))?;
+        if !mask.contains(here) || mask.cpus().all(|c| c == here) {
+            return None;
+        }
         let mut one = CpuSet::empty();
-        one.insert(other);
-        set_own(&one).then_some((mask, other))
+        one.insert(here);
+        set_own(&one).then_some((mask, here))
     }
 }
 
