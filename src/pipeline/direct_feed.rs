@@ -365,9 +365,16 @@ mod tests {
         });
     }
 
-    /// Polling hands over the same samples, in the same order, as sleeping on the channel.
+    /// Polling hands over the same samples, in the same order, as sleeping on the channel;
+    /// a run's thread without a CPU of its own (no spread asked for, as in the service)
+    /// sleeps at once.
     #[test]
     fn a_polling_run_thread_takes_the_same_samples() {
+        assert!(!placement::spread());
+        feed(0.01, |feed, _| {
+            assert_eq!(feed.poll, Duration::ZERO);
+            feed.drain(&mut |_| ControlFlow::Continue(()))
+        });
         let take = |poll: Duration| {
             feed(10.0, |mut feed, _| {
                 feed.poll = poll;

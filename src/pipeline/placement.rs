@@ -180,6 +180,7 @@ mod tests {
                 spawn_beside(true, || std::thread::spawn(|| linux_cpus(&linux::own())));
             let theirs = handle.join().unwrap();
             let ours = linux_cpus(&linux::own());
+            assert_eq!(placed.has_own_cpu(), start.len() >= 2);
             drop(placed);
             let after = linux_cpus(&linux::own());
             assert_eq!(after, start, "the mask is restored");
@@ -195,6 +196,7 @@ mod tests {
                 spawn_beside(false, || std::thread::spawn(|| linux_cpus(&linux::own())));
             assert_eq!(handle.join().unwrap(), start);
             assert_eq!(linux_cpus(&linux::own()), start);
+            assert!(!placed.has_own_cpu());
             drop(placed);
         })
         .join()
