@@ -371,10 +371,11 @@ mod tests {
     #[test]
     fn a_polling_run_thread_takes_the_same_samples() {
         assert!(!placement::spread());
-        feed(0.01, |feed, _| {
+        let (result, _, _) = feed(0.01, |feed, _| {
             assert_eq!(feed.poll, Duration::ZERO);
             feed.drain(&mut |_| ControlFlow::Continue(()))
         });
+        assert!(result.is_ok());
         let take = |poll: Duration| {
             feed(10.0, |mut feed, _| {
                 feed.poll = poll;
