@@ -20,7 +20,7 @@ WORKDIR /build
 
 # The binary is linked statically against glibc (crt-static), as ci/build-dist.sh builds it:
 # no dynamic loader, no shared libraries to map and relocate at start-up (a `run` process
-# takes 316 page faults instead of 440, and 0.2-0.6 ms less; README, Performance).
+# takes 316 page faults instead of 440, and 0.2-0.6 ms less; docs/performance.md).
 # `--target` (the builder's own triple) is what confines the flag to the binary: without
 # it cargo would apply it to the build scripts and proc-macros too, which cannot be linked
 # statically. Name lookups (`--addr localhost:8080`) go through glibc's built-in `files`

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The shipped binary, as the container image builds it (Dockerfile, builder stage): the
 # `dist` profile (whole-program optimization), statically linked against glibc
-# (crt-static: no dynamic loader and no shared libraries at start-up; README, Performance).
+# (crt-static: no dynamic loader and no shared libraries at start-up; docs/performance.md).
 # `--target` set to the host's own triple confines the flag to the binary: without it
 # cargo would apply it to the build scripts and proc-macros too, which cannot be static.
 #

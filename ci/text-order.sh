@@ -4,7 +4,7 @@
 # container image) hands to the linker (build.rs: lld's --symbol-ordering-file) so that
 # they sit together at the start of the code instead of spread over its 9 MB. A `run`
 # process then maps 2.0 MiB of code instead of 5.3 MiB, takes 265 page faults instead of
-# 304, and its exit (unmapping them) takes ~0.13 ms instead of ~0.35 (README, Performance).
+# 304, and its exit (unmapping them) takes ~0.13 ms instead of ~0.35 (docs/performance.md).
 #
 #   ci/build-dist.sh && ci/text-order.sh && ci/build-dist.sh
 #

@@ -398,7 +398,7 @@ fn exit_for(outcome: Outcome) -> ExitCode {
 /// `excavator-dyn run FILE`, the command line's hot path (a CI job's or a script's one
 /// run per process), without clap: the same [`Cli`] clap builds from these arguments, and
 /// `None` for every other command line, which clap then parses. Clap's parser costs a run
-/// ~0.3 ms of its start-up, most of it the first touch of its code (README, Performance).
+/// ~0.3 ms of its start-up, most of it the first touch of its code (docs/performance.md).
 pub fn run_fast_path(args: impl IntoIterator<Item = std::ffi::OsString>) -> Option<Cli> {
     let mut args = args.into_iter().skip(1);
     let (command, file) = (args.next()?, args.next()?);

@@ -211,7 +211,7 @@ impl SampleView<'_> {
     /// Append the `sample` event's JSON (no newline) to `out`: the bytes serde_json writes
     /// for `Event::Sample(self.to_event())`, field by field. Nearly every line of a run is a
     /// sample; through serde's derived serializer, with its per-token writes and the tag's
-    /// map, formatting them was most of the run's own thread (README, Performance).
+    /// map, formatting them was most of the run's own thread (docs/performance.md).
     pub fn write_json(&self, out: &mut Vec<u8>) {
         out.extend_from_slice(br#"{"event":"sample","t":"#);
         write_f64(out, self.t);

@@ -22,7 +22,7 @@
 //! channel for up to [`POLL_BEFORE_SLEEP`] before it sleeps on it. A sleeping receiver has to
 //! be woken by the sender, and in a virtual machine waking a thread whose CPU has gone idle
 //! costs the integration, which is the one that wakes it, tens of microseconds at a time
-//! (README, Performance). Elsewhere (the service) it sleeps at once: its CPUs are shared.
+//! (docs/performance.md). Elsewhere (the service) it sleeps at once: its CPUs are shared.
 
 use super::placement::{self, Placed};
 use super::{SampleBatch, SAMPLE_BATCH_MAX_WAIT_S};

@@ -9,15 +9,15 @@
 //! one system therefore asks for the spread ([`spread_direct_thread`]): the direct thread gets
 //! a CPU of its own among those the process may use, and the run's thread keeps off that CPU
 //! until the direct thread ends. The service does not: its runs share the CPUs among
-//! themselves, and the scheduler places them. The measurements are in the README
-//! (Performance).
+//! themselves, and the scheduler places them. The measurements are in
+//! docs/performance.md.
 //!
 //! The spread is set through the CPU affinity masks, by inheritance: the run's thread narrows
 //! its own mask to the CPU it runs on, starts the thread (which inherits that mask), and
 //! moves itself to the rest of its mask. The new thread then has that CPU to itself at once,
 //! and only the run's thread migrates, once. (Narrowing the run's thread to another CPU
 //! first, starting the thread there and coming back moved it twice, and the new thread
-//! waited for both moves; README, Performance.) A process that may use one CPU only, a
+//! waited for both moves; docs/performance.md.) A process that may use one CPU only, a
 //! failed call, or another operating system: the thread is started as it would be otherwise.
 
 use std::sync::atomic::{AtomicBool, Ordering};
