@@ -19,7 +19,8 @@ propagation of the same system, the two propagations timed in alternation, one o
 turn, so that both meet the same machine (the load average is printed with them: on a
 shared machine every figure is noisy).
 
-Fixed seed (2018): the chains are the same on every run.
+Fixed seed (2018) and the chain's size: a chain of n DOF is the same on every run, whatever
+other sizes the run has.
 """
 import argparse
 import json
@@ -66,10 +67,12 @@ def default_machine(binary):
                 dt=req.get("sampling", {}).get("interval_s", 0.005))
 
 
-def chain(n, rng):
+def chain(n):
     """A fixed-free chain of n masses; dampers on every third link and a few grounded
     dashpots, so the damping is far from proportional. Built by its non-zeros (the same
-    draws and sums as a dense build, no n x n array): M, F, K as scipy.sparse CSR."""
+    draws and sums as a dense build, no n x n array): M, F, K as scipy.sparse CSR. Its
+    draws come from its own generator, seeded by (2018, n)."""
+    rng = np.random.default_rng([2018, n])
     m = 50.0 * (1 + 0.5 * rng.random(n))
     k = 2e5 * (1 + 0.5 * rng.random(n))
     c = np.where(np.arange(n) % 3 == 0, 400.0 * (1 + rng.random(n)), 0.0)
@@ -332,9 +335,8 @@ def main():
     ap.add_argument("--steps", action="store_true",
                     help="also count SciPy BDF's accepted steps (one more, untimed, run)")
     args = ap.parse_args()
-    rng = np.random.default_rng(2018)
     problems = [] if args.no_machine else [default_machine(args.bin)]
-    problems += [chain(int(s), rng) for s in args.sizes.split(",") if s]
+    problems += [chain(int(s)) for s in args.sizes.split(",") if s]
     load = " ".join(f"{v:.2f}" for v in os.getloadavg())
     print(f"SciPy {scipy.__version__}, NumPy {np.__version__}; rtol {args.rtol:g}, "
           f"atol {args.atol:g}; best of {args.repeat}; errors vs the exact propagation "
