@@ -8,7 +8,7 @@ process, output discarded) against SciPy's `solve_ivp` Radau and BDF with the ex
 Jacobian, and `expm` propagation for the exact solution. Errors: max |q - q_ref| /
 max |q_ref| over every output, q_ref the expm propagation.
 
-    python3 bench/compare_scipy.py                    # default machine, 60 and 600 DOF
+    python3 bench/compare_scipy.py                    # default machine, 60, 600 and 2000 DOF
     python3 bench/compare_scipy.py --sizes 60,600,2000 --repeat 3
     OPENBLAS_NUM_THREADS=1 python3 bench/compare_scipy.py --sizes 600,2000,20000 --repeat 2
     OPENBLAS_NUM_THREADS=1 python3 bench/compare_scipy.py --sizes "" --repeat 20   # the goals
